@@ -1,0 +1,53 @@
+cmake_minimum_required(VERSION 3.21)
+project(primap VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Prioritized manipulation: task-priority velocity and force mappings for real-time control")
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+option(PRIMAP_BUILD_TESTS "Build primap's tests" ${PROJECT_IS_TOP_LEVEL})
+option(PRIMAP_BUILD_BENCHMARKS "Build primap's benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(PRIMAP_BUILD_TOOLS "Build primap's example and experiment programs" ${PROJECT_IS_TOP_LEVEL})
+option(PRIMAP_BUILD_RT_LOOP "Build the real-time daemon and the simulated hexapod bus" ${PROJECT_IS_TOP_LEVEL})
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+# The header-only library.
+add_library(primap INTERFACE)
+add_library(primap::primap ALIAS primap)
+target_compile_features(primap INTERFACE cxx_std_17)
+target_link_libraries(primap INTERFACE Eigen3::Eigen)
+target_include_directories(primap INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+
+# Warnings for the project's own targets only (never pushed onto users).
+add_library(primap_warnings INTERFACE)
+target_compile_options(primap_warnings INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
+
+install(DIRECTORY include/primap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS primap EXPORT primapTargets)
+set(PRIMAP_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/primap)
+install(EXPORT primapTargets NAMESPACE primap:: DESTINATION ${PRIMAP_CMAKE_DIR})
+configure_package_config_file(cmake/primapConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/primapConfig.cmake INSTALL_DESTINATION ${PRIMAP_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/primapConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/primapConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/primapConfigVersion.cmake
+        DESTINATION ${PRIMAP_CMAKE_DIR})
+
+if(PRIMAP_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(PRIMAP_BUILD_RT_LOOP AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/src/rt_loop/CMakeLists.txt)
+  add_subdirectory(src/rt_loop)
+endif()
+if(PRIMAP_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+if(PRIMAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

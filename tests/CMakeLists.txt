@@ -1,0 +1,20 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# primap_add_gtest(NAME SOURCES... [LABELS l1 l2] [LIBS ...])
+# One executable per test file; each GoogleTest case becomes its own ctest test.
+function(primap_add_gtest name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LABELS;LIBS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE primap::primap primap_warnings GTest::gtest GTest::gtest_main ${ARG_LIBS})
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  gtest_discover_tests(${name} PROPERTIES LABELS "${ARG_LABELS}" DISCOVERY_TIMEOUT 60)
+endfunction()
+
+# --- core: mappings (issue 2) ---
+# --- core: hexapod kinematics (issue 2) ---
+# --- control building blocks and plant simulator (issue 3) ---
+# --- rt_loop infrastructure and daemon (issue 4) ---
+# --- packaging ---

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Installs primap's build, test and demo dependencies from Debian/Ubuntu packages.
+# Idempotent: when every package is already installed it does nothing (no apt-get update).
+# Works as root or through sudo.
+set -euo pipefail
+
+packages=(
+  cmake ninja-build g++ pkg-config
+  libeigen3-dev libgtest-dev libbenchmark-dev
+  liblcm-dev liblcm-bin
+  python3 python3-matplotlib python3-numpy
+  iproute2 can-utils rt-tests strace util-linux
+  qemu-system-x86 linux-image-amd64 busybox-static kmod cpio
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q '^install ok installed$'; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+if [ "$(id -u)" -eq 0 ]; then
+  sudo=()
+elif command -v sudo >/dev/null 2>&1; then
+  sudo=(sudo)
+else
+  echo "install-deps: missing packages (${missing[*]}) and neither root nor sudo is available" >&2
+  exit 1
+fi
+
+echo "install-deps: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+"${sudo[@]}" apt-get update -qq
+"${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
