@@ -6,7 +6,7 @@ set -euo pipefail
 
 packages=(
   cmake ninja-build g++ pkg-config
-  libeigen3-dev libgtest-dev libbenchmark-dev
+  libeigen3-dev libgtest-dev libgmock-dev libbenchmark-dev
   liblcm-dev liblcm-bin
   python3 python3-matplotlib python3-numpy
   iproute2 can-utils rt-tests strace util-linux
