@@ -1,0 +1,197 @@
+#pragma once
+/// \file force_mapping.hpp
+/// Problem 2.6 of the paper (theorems.md, "Problem 2.6"): the prioritized static-force mapping.
+///
+/// Given desired major forces fmd (M1), secondary forces fsd (M2) and joint torques taud (N),
+/// choose the secondary force fs so that tau = Jm^T fmd + Js^T fs (eq. 12) minimises
+/// ||W3 (tau - taud)||^2 + ||W4 (fs - fsd)||^2. The major force is always produced exactly.
+///
+/// As for the velocity side, the solution is linear in its inputs,
+///     tau = Hm fmd + Ht taud + Hs fsd,
+/// so the gains are computed at configuration and map() is three matrix-vector products.
+
+#include <Eigen/Core>
+
+#include "primap/detail/linalg.hpp"
+#include "primap/mapping_common.hpp"
+#include "primap/status.hpp"
+
+namespace primap {
+
+/// Prioritized static-force mapping of Problem 2.6.
+///
+/// Case selection:
+///  - W3, W4 nonsingular: Theorem 2.7 (eq. 13);
+///  - W3 nonsingular, W4 == 0: Theorem 2.8 (eq. 15);
+///  - W3 == 0, W4 nonsingular: Theorem 2.9, which needs Js of full row rank (M2 <= N).
+/// Jm need not have full rank here: eq. (12) is satisfiable for any fmd.
+template <int N, int M1, int M2, typename Scalar = double>
+class ForceMapping {
+  static_assert(N >= 1, "ForceMapping: N (number of joints) must be at least 1");
+  static_assert(M1 >= 1, "ForceMapping: M1 (number of major task rows) must be at least 1");
+  static_assert(M2 >= 1, "ForceMapping: M2 (number of secondary task rows) must be at least 1");
+  static_assert(std::is_floating_point_v<Scalar>, "ForceMapping: Scalar must be float or double");
+
+ public:
+  static constexpr int M = M1 + M2;
+  using TaskJacobian = Eigen::Matrix<Scalar, M, N>;
+  using JointWeight = Eigen::Matrix<Scalar, N, N>;        ///< W3
+  using SecondaryWeight = Eigen::Matrix<Scalar, M2, M2>;  ///< W4
+  using JointVector = Eigen::Matrix<Scalar, N, 1>;        ///< joint torques/forces [N or N m]
+  using MajorVector = Eigen::Matrix<Scalar, M1, 1>;
+  using SecondaryVector = Eigen::Matrix<Scalar, M2, 1>;
+  using MajorGain = Eigen::Matrix<Scalar, N, M1>;         ///< Hm
+  using JointGain = Eigen::Matrix<Scalar, N, N>;          ///< Ht
+  using SecondaryGain = Eigen::Matrix<Scalar, N, M2>;     ///< Hs
+  using Options = MappingOptions<Scalar>;
+
+  /// \throws primap::invalid_argument naming the problem.
+  ForceMapping(const TaskJacobian& J, const JointWeight& W3, const SecondaryWeight& W4,
+               const Options& options = Options{})
+      : options_(options) {
+    detail::Diagnostic d;
+    if (!configure(J, W3, W4, d)) throw invalid_argument(detail::format_diagnostic("ForceMapping", d));
+  }
+
+  /// tau = Hm fmd + Ht taud + Hs fsd (eq. 13, 15 or Theorem 2.9). No checks, no allocation.
+  JointVector map(const MajorVector& fmd, const SecondaryVector& fsd,
+                  const JointVector& taud) const noexcept {
+    JointVector tau;
+    tau.noalias() = hm_ * fmd;
+    tau.noalias() += ht_ * taud;
+    tau.noalias() += hs_ * fsd;
+    return tau;
+  }
+
+  /// As map(), but rejects non-finite inputs and then leaves `tau` untouched.
+  Status try_map(const MajorVector& fmd, const SecondaryVector& fsd, const JointVector& taud,
+                 JointVector& tau) const noexcept {
+    if (!fmd.allFinite() || !fsd.allFinite() || !taud.allFinite()) return Status::non_finite_input;
+    tau = map(fmd, fsd, taud);
+    return Status::ok;
+  }
+
+  /// Secondary force fs chosen by the mapping: fs = Fm fmd + Ft taud + Fs fsd, so that
+  /// tau = Jm^T fmd + Js^T fs. Useful for checks by virtual work.
+  SecondaryVector secondary_force(const MajorVector& fmd, const SecondaryVector& fsd,
+                                  const JointVector& taud) const noexcept {
+    SecondaryVector fs;
+    fs.noalias() = fm_ * fmd;
+    fs.noalias() += ft_ * taud;
+    fs.noalias() += fs_ * fsd;
+    return fs;
+  }
+
+  Status set_weights(const JointWeight& W3, const SecondaryWeight& W4) noexcept {
+    detail::Diagnostic d;
+    return configure(J_, W3, W4, d) ? Status::ok : d.status;
+  }
+  Status set_jacobian(const TaskJacobian& J) noexcept {
+    detail::Diagnostic d;
+    return configure(J, W3_, W4_, d) ? Status::ok : d.status;
+  }
+
+  SolutionCase solution_case() const noexcept { return case_; }
+  const MajorGain& major_gain() const noexcept { return hm_; }
+  const JointGain& joint_gain() const noexcept { return ht_; }
+  const SecondaryGain& secondary_gain() const noexcept { return hs_; }
+  const TaskJacobian& jacobian() const noexcept { return J_; }
+
+ private:
+  Scalar tol(Eigen::Index rows, Eigen::Index cols) const noexcept {
+    return options_.rank_tolerance > 0 ? options_.rank_tolerance
+                                       : detail::default_rank_tolerance<Scalar>(rows, cols);
+  }
+
+  bool configure(const TaskJacobian& J, const JointWeight& W3, const SecondaryWeight& W4,
+                 detail::Diagnostic& d) noexcept {
+    if (!J.allFinite()) {
+      d = detail::Diagnostic{Status::non_finite_input, "J"};
+      return false;
+    }
+    const detail::WeightKind k3 = detail::classify_weight(W3, options_.rank_tolerance, "W3", d);
+    if (k3 == detail::WeightKind::invalid) return false;
+    const detail::WeightKind k4 = detail::classify_weight(W4, options_.rank_tolerance, "W4", d);
+    if (k4 == detail::WeightKind::invalid) return false;
+    if (k3 == detail::WeightKind::zero && k4 == detail::WeightKind::zero) {
+      d = detail::Diagnostic{Status::all_weights_zero, "W3 and W4"};
+      return false;
+    }
+    const Eigen::Matrix<Scalar, N, M1> jmt = J.template topRows<M1>().transpose();
+    const Eigen::Matrix<Scalar, N, M2> jst = J.template bottomRows<M2>().transpose();
+
+    // fs = Fm fmd + Ft taud + Fs fsd, then tau = Jm^T fmd + Js^T fs.
+    Eigen::Matrix<Scalar, M2, M1> f_m;
+    Eigen::Matrix<Scalar, M2, N> f_t;
+    Eigen::Matrix<Scalar, M2, M2> f_s;
+    SolutionCase c;
+    if (k3 == detail::WeightKind::nonsingular && k4 == detail::WeightKind::nonsingular) {
+      // Theorem 2.7, eq. (13)/(14): C = [W3 Js^T; W4],
+      // fs = -C+ ([W3 Jm^T; 0] fmd - [W3 taud; W4 fsd]).
+      c = SolutionCase::theorem_2_7;
+      Eigen::Matrix<Scalar, N + M2, M2> cm;
+      cm.template topRows<N>().noalias() = W3 * jst;
+      cm.template bottomRows<M2>() = W4;
+      Eigen::Matrix<Scalar, M2, N + M2> c_pinv;
+      detail::pseudo_inverse(cm, c_pinv, tol(N + M2, M2));
+      f_m.noalias() = -(c_pinv.template leftCols<N>() * (W3 * jmt));
+      f_t.noalias() = c_pinv.template leftCols<N>() * W3;
+      f_s.noalias() = c_pinv.template rightCols<M2>() * W4;
+    } else if (k3 == detail::WeightKind::nonsingular) {
+      // Theorem 2.8, eq. (15): fs = (W3 Js^T)+ W3 (taud - Jm^T fmd).
+      c = SolutionCase::theorem_2_8;
+      const Eigen::Matrix<Scalar, N, M2> a = W3 * jst;
+      Eigen::Matrix<Scalar, M2, N> a_pinv;
+      detail::pseudo_inverse(a, a_pinv, tol(N, M2));
+      f_t.noalias() = a_pinv * W3;
+      f_m.noalias() = -(f_t * jmt);
+      f_s.setZero();
+    } else {
+      // Theorem 2.9: fs = fsd, valid when Js has full row rank.
+      c = SolutionCase::theorem_2_9;
+      const auto info = detail::rank_info(J.template bottomRows<M2>().eval(), tol(M2, N));
+      if (info.rank < M2) {
+        d = detail::Diagnostic{Status::rank_deficient_secondary, "Js (the last M2 rows of J)",
+                               static_cast<long>(info.rank), static_cast<long>(M2),
+                               static_cast<double>(info.sigma_min), static_cast<double>(info.threshold)};
+        return false;
+      }
+      f_m.setZero();
+      f_t.setZero();
+      f_s.setIdentity();
+    }
+    MajorGain hm = jmt;
+    hm.noalias() += jst * f_m;
+    const JointGain ht = jst * f_t;
+    const SecondaryGain hs = jst * f_s;
+    if (!hm.allFinite() || !ht.allFinite() || !hs.allFinite()) {
+      d = detail::Diagnostic{Status::non_finite_input, "the computed gains (overflow)"};
+      return false;
+    }
+    J_ = J;
+    W3_ = W3;
+    W4_ = W4;
+    fm_ = f_m;
+    ft_ = f_t;
+    fs_ = f_s;
+    hm_ = hm;
+    ht_ = ht;
+    hs_ = hs;
+    case_ = c;
+    return true;
+  }
+
+  Options options_;
+  TaskJacobian J_;
+  JointWeight W3_;
+  SecondaryWeight W4_;
+  Eigen::Matrix<Scalar, M2, M1> fm_;
+  Eigen::Matrix<Scalar, M2, N> ft_;
+  Eigen::Matrix<Scalar, M2, M2> fs_;
+  MajorGain hm_;
+  JointGain ht_;
+  SecondaryGain hs_;
+  SolutionCase case_ = SolutionCase::theorem_2_8;
+};
+
+}  // namespace primap
