@@ -19,4 +19,14 @@ endfunction()
 primap_add_gtest(test_compensator SOURCES test_compensator.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::gmock)
 # --- rt_loop infrastructure and daemon (issue 4) ---
+if(TARGET primap_bus)  # CAN protocol codec and bus transports (src/rt_loop)
+  primap_add_gtest(test_can_protocol SOURCES test_can_protocol.cpp LABELS unit LIBS primap_bus)
+  # Network tests run through run_in_netns.sh (a fresh network namespace when available): the
+  # target's CROSSCOMPILING_EMULATOR, initialized from this variable, wraps both test discovery
+  # and every test command.
+  set(primap_saved_emulator "${CMAKE_CROSSCOMPILING_EMULATOR}")
+  set(CMAKE_CROSSCOMPILING_EMULATOR ${CMAKE_CURRENT_SOURCE_DIR}/run_in_netns.sh)
+  primap_add_gtest(test_bus SOURCES test_bus.cpp LABELS unit LIBS primap_bus)
+  set(CMAKE_CROSSCOMPILING_EMULATOR "${primap_saved_emulator}")
+endif()
 # --- packaging ---
