@@ -15,6 +15,7 @@ endfunction()
 
 # --- core: mappings (issue 2) ---
 # --- core: hexapod kinematics (issue 2) ---
+primap_add_gtest(test_hexapod SOURCES test_hexapod.cpp LABELS unit LIBS GTest::gmock)
 # --- control building blocks and plant simulator (issue 3) ---
 primap_add_gtest(test_compensator SOURCES test_compensator.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::gmock)
