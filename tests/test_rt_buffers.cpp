@@ -1,0 +1,380 @@
+// Tests of the lock-free hand-off buffers: rt::SpscQueue and rt::LatestValue.
+//
+// Single-thread tests compare against a std::deque model; two-thread stress tests push a long
+// seeded sequence (count overridable: PRIMAP_RT_STRESS_ITEMS, default 10 million, and
+// PRIMAP_RT_STRESS_WRITES, default 5 million) and check order, completeness and (for
+// LatestValue) that no torn or backwards value is seen.
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <deque>
+#include <memory>
+#include <random>
+#include <thread>
+
+#include "primap/rt/latest_value.hpp"
+#include "primap/rt/spsc_queue.hpp"
+
+namespace {
+
+using primap::rt::LatestValue;
+using primap::rt::SpscQueue;
+
+static_assert(std::atomic<std::size_t>::is_always_lock_free);
+static_assert(std::atomic<unsigned>::is_always_lock_free);
+// Over-aligned to a cache line, and big enough for four index lines plus the slots: the
+// indices cannot share lines with each other or with the elements.
+static_assert(alignof(SpscQueue<char, 1>) >= 64);
+static_assert(sizeof(SpscQueue<char, 1>) >= 5 * 64);
+static_assert(alignof(LatestValue<char>) >= 64);
+static_assert(SpscQueue<int, 7>::capacity() == 7);
+
+// splitmix64: the reference generator of the seeded payloads.
+constexpr std::uint64_t splitmix64(std::uint64_t x) noexcept {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+// Debug and sanitizer builds run several times slower: their default counts are divided by
+// this (an explicit environment count is used as given).
+#if defined(NDEBUG) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+constexpr std::uint64_t kSlowBuildDivisor = 1;
+#else
+constexpr std::uint64_t kSlowBuildDivisor = 5;
+#endif
+
+std::uint64_t env_count(const char* name, std::uint64_t fallback) {
+  fallback /= kSlowBuildDivisor;
+  const char* v = std::getenv(name);
+  if (v == nullptr || *v == '\0') return fallback;
+  const unsigned long long n = std::strtoull(v, nullptr, 10);
+  return n == 0 ? fallback : static_cast<std::uint64_t>(n);
+}
+
+// Trivially copyable but not default-constructible: the queue must not need T().
+struct NoDefault {
+  explicit NoDefault(int v) : value(v) {}
+  int value;
+};
+static_assert(std::is_trivially_copyable_v<NoDefault>);
+static_assert(!std::is_default_constructible_v<NoDefault>);
+
+TEST(SpscQueue, EmptyPopFailsAndLeavesOutputUntouched) {
+  SpscQueue<int, 4> q;
+  int out = 12345;
+  EXPECT_FALSE(q.try_pop(out));
+  EXPECT_EQ(out, 12345);
+  EXPECT_EQ(q.size_approx(), 0U);
+  EXPECT_TRUE(q.empty_approx());
+}
+
+TEST(SpscQueue, FifoOrderFullAndEmpty) {
+  SpscQueue<int, 4> q;
+  for (int i = 1; i <= 4; ++i) {
+    EXPECT_TRUE(q.try_push(i * 10));
+    EXPECT_EQ(q.size_approx(), static_cast<std::size_t>(i));
+  }
+  EXPECT_FALSE(q.try_push(50)) << "a full queue must reject, not overwrite";
+  EXPECT_EQ(q.size_approx(), 4U);
+  for (int i = 1; i <= 4; ++i) {
+    int out = 0;
+    ASSERT_TRUE(q.try_pop(out));
+    EXPECT_EQ(out, i * 10);
+  }
+  int out = -1;
+  EXPECT_FALSE(q.try_pop(out));
+  EXPECT_EQ(out, -1);
+  // Space freed by the pops is usable again.
+  EXPECT_TRUE(q.try_push(60));
+  ASSERT_TRUE(q.try_pop(out));
+  EXPECT_EQ(out, 60);
+}
+
+TEST(SpscQueue, CapacityOneAlternates) {
+  SpscQueue<std::uint64_t, 1> q;
+  for (std::uint64_t i = 0; i < 100; ++i) {
+    ASSERT_TRUE(q.try_push(i));
+    ASSERT_FALSE(q.try_push(i + 1000));
+    std::uint64_t out = 0;
+    ASSERT_TRUE(q.try_pop(out));
+    ASSERT_EQ(out, i);
+    ASSERT_FALSE(q.try_pop(out));
+  }
+}
+
+// Random interleaving of pushes and pops on a non-power-of-two ring, checked op by op against
+// std::deque with the same capacity rule: wraps the indices around many times.
+TEST(SpscQueue, RandomOpsMatchDequeModelAcrossWrapAround) {
+  constexpr std::size_t kCap = 5;
+  SpscQueue<std::uint32_t, kCap> q;
+  std::deque<std::uint32_t> model;
+  std::mt19937 rng(20240611U);
+  std::uniform_int_distribution<int> coin(0, 99);
+  std::uint32_t next = 0;
+  std::size_t pushed = 0;
+  for (int step = 0; step < 20000; ++step) {
+    if (coin(rng) < 52) {
+      const bool expect_ok = model.size() < kCap;
+      ASSERT_EQ(q.try_push(next), expect_ok) << "step " << step;
+      if (expect_ok) {
+        model.push_back(next);
+        ++pushed;
+      }
+      ++next;
+    } else {
+      std::uint32_t out = 0xFFFFFFFFU;
+      const bool expect_ok = !model.empty();
+      ASSERT_EQ(q.try_pop(out), expect_ok) << "step " << step;
+      if (expect_ok) {
+        ASSERT_EQ(out, model.front()) << "step " << step;
+        model.pop_front();
+      }
+    }
+    ASSERT_EQ(q.size_approx(), model.size()) << "step " << step;
+  }
+  EXPECT_GT(pushed, 100 * (kCap + 1)) << "the test must wrap the ring many times";
+}
+
+TEST(SpscQueue, HoldsTypesWithoutDefaultConstructor) {
+  SpscQueue<NoDefault, 3> q;
+  EXPECT_TRUE(q.try_push(NoDefault{7}));
+  EXPECT_TRUE(q.try_push(NoDefault{8}));
+  NoDefault out{0};
+  ASSERT_TRUE(q.try_pop(out));
+  EXPECT_EQ(out.value, 7);
+  ASSERT_TRUE(q.try_pop(out));
+  EXPECT_EQ(out.value, 8);
+}
+
+struct Item {
+  std::uint64_t index;
+  std::uint64_t payload;  // splitmix64(seed + index)
+};
+
+// Producer pushes n seeded items (retrying on full); consumer checks each arrives once, in order.
+// A time budget turns a lost item (which would leave the consumer waiting) into a failure.
+template <std::size_t Cap>
+void spsc_stress(std::uint64_t n, std::uint64_t seed) {
+  auto q = std::make_unique<SpscQueue<Item, Cap>>();
+  std::atomic<bool> stop{false};
+  std::uint64_t rejected_pushes = 0;  // the producer's own drop count, as documented
+  std::thread producer([&] {
+    for (std::uint64_t i = 0; i < n; ++i) {
+      const Item it{i, splitmix64(seed + i)};
+      while (!q->try_push(it)) {
+        ++rejected_pushes;
+        if (stop.load(std::memory_order_relaxed)) return;
+        std::this_thread::yield();
+      }
+    }
+  });
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  bool timed_out = false;
+  std::uint64_t expected = 0;
+  std::uint64_t first_bad_index = ~0ULL;
+  std::uint64_t bad = 0;
+  Item it{};
+  while (expected < n) {
+    if (!q->try_pop(it)) {
+      if (std::chrono::steady_clock::now() > deadline) {
+        timed_out = true;
+        break;
+      }
+      std::this_thread::yield();
+      continue;
+    }
+    if (it.index != expected || it.payload != splitmix64(seed + expected)) {
+      if (bad == 0) first_bad_index = expected;
+      ++bad;
+    }
+    ++expected;
+  }
+  stop.store(true, std::memory_order_relaxed);
+  producer.join();
+  EXPECT_FALSE(timed_out) << "items lost: only " << expected << " of " << n << " arrived";
+  EXPECT_EQ(bad, 0U) << "first wrong item at position " << first_bad_index;
+  EXPECT_EQ(expected, n);
+  EXPECT_FALSE(q->try_pop(it)) << "nothing beyond the n items pushed";
+  EXPECT_EQ(q->size_approx(), 0U);
+  std::printf("[ figures  ] SpscQueue<Item,%zu>: %llu items, %llu rejected pushes (full)\n", Cap,
+              static_cast<unsigned long long>(n),
+              static_cast<unsigned long long>(rejected_pushes));
+}
+
+TEST(SpscQueue, TwoThreadStressOrderAndCompleteness) {
+  const std::uint64_t n = env_count("PRIMAP_RT_STRESS_ITEMS", 10000000ULL);
+  const auto t0 = std::chrono::steady_clock::now();
+  spsc_stress<1024>(n, 0xC0FFEEULL);
+  const double s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("[ figures  ] %.3f s, %.1f Mitems/s\n", s, static_cast<double>(n) / s / 1e6);
+}
+
+TEST(SpscQueue, TwoThreadStressSmallOddRing) {
+  // A 3-slot ring is full or empty most of the time: exercises the cached-index refresh paths.
+  const std::uint64_t n = env_count("PRIMAP_RT_STRESS_ITEMS", 10000000ULL) / 10;
+  spsc_stress<3>(n, 0xBADC0DEULL);
+}
+
+TEST(LatestValue, ReadBeforeAnyWriteGivesInitialAndNotNew) {
+  LatestValue<int> lv(-7);
+  int out = 0;
+  EXPECT_FALSE(lv.has_new());
+  EXPECT_FALSE(lv.read(out));
+  EXPECT_EQ(out, -7);
+  LatestValue<double> zero;  // value-initialised by default
+  double d = 1.0;
+  EXPECT_FALSE(zero.read(d));
+  EXPECT_EQ(d, 0.0);
+}
+
+TEST(LatestValue, NewFlagAndOverwriteSemantics) {
+  LatestValue<int> lv(0);
+  int out = 0;
+  lv.write(1);
+  EXPECT_TRUE(lv.has_new());
+  EXPECT_TRUE(lv.read(out));
+  EXPECT_EQ(out, 1);
+  EXPECT_FALSE(lv.has_new());
+  EXPECT_FALSE(lv.read(out));
+  EXPECT_EQ(out, 1) << "no new value: still the latest one";
+  lv.write(2);
+  lv.write(3);
+  lv.write(4);
+  EXPECT_TRUE(lv.read(out));
+  EXPECT_EQ(out, 4) << "intermediate values are dropped, the newest wins";
+  EXPECT_FALSE(lv.read(out));
+  EXPECT_EQ(out, 4);
+}
+
+// Random interleavings against a one-variable model: every slot permutation is visited.
+TEST(LatestValue, RandomInterleavingMatchesModel) {
+  LatestValue<std::uint64_t> lv(0);
+  std::uint64_t model_latest = 0;
+  bool model_new = false;
+  std::mt19937_64 rng(77U);
+  for (std::uint64_t step = 1; step < 50000; ++step) {
+    if ((rng() & 1U) != 0U) {
+      lv.write(step);
+      model_latest = step;
+      model_new = true;
+    } else {
+      std::uint64_t out = 0;
+      ASSERT_EQ(lv.read(out), model_new) << "step " << step;
+      ASSERT_EQ(out, model_latest) << "step " << step;
+      model_new = false;
+    }
+  }
+}
+
+// All fields derived from one counter; a torn copy mixes two counters and fails check().
+template <std::size_t Words>
+struct Stamped {
+  std::uint64_t c[Words];
+  std::uint64_t checksum;
+
+  static Stamped make(std::uint64_t n) noexcept {
+    Stamped s{};
+    for (std::size_t i = 0; i < Words; ++i) s.c[i] = n;
+    s.checksum = splitmix64(n);
+    return s;
+  }
+  bool consistent() const noexcept {
+    for (std::size_t i = 1; i < Words; ++i) {
+      if (c[i] != c[0]) return false;
+    }
+    return checksum == splitmix64(c[0]);
+  }
+};
+
+// The writer writes counters 1, 2, ... until it has written at least n values AND the reader
+// has taken at least min_fresh new ones (so the test cannot pass without real interleaving,
+// even when other processes occupy a core), or a time budget runs out (then the test fails).
+template <std::size_t Words>
+void latest_value_stress(std::uint64_t n, std::uint64_t min_fresh) {
+  using S = Stamped<Words>;
+  auto lv = std::make_unique<LatestValue<S>>(S::make(0));
+  std::atomic<bool> go{false};
+  std::atomic<bool> done{false};
+  std::atomic<std::uint64_t> final_value{0};
+  std::atomic<std::uint64_t> fresh_seen{0};  // published by the reader for the writer's stop rule
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(8);
+  bool timed_out = false;
+  std::thread writer([&] {
+    while (!go.load(std::memory_order_acquire)) std::this_thread::yield();
+    std::uint64_t i = 0;
+    for (;;) {
+      lv->write(S::make(++i));
+      // Yield now and then so that, sharing a core, the reader still runs between writes.
+      if ((i & 0xFFU) == 0U) {
+        if (i >= n && fresh_seen.load(std::memory_order_relaxed) >= min_fresh) break;
+        if (std::chrono::steady_clock::now() > deadline) {
+          timed_out = true;
+          break;
+        }
+        std::this_thread::yield();
+      }
+    }
+    final_value.store(i, std::memory_order_relaxed);
+    done.store(true, std::memory_order_release);
+  });
+  std::uint64_t last = 0;
+  std::uint64_t torn = 0;
+  std::uint64_t backwards = 0;
+  std::uint64_t flag_wrong = 0;
+  std::uint64_t fresh_reads = 0;
+  std::uint64_t reads = 0;
+  S v{};
+  go.store(true, std::memory_order_release);
+  for (;;) {
+    // Read `done` before the value: once it is true, this read must give the final value.
+    const bool writer_done = done.load(std::memory_order_acquire);
+    const bool fresh = lv->read(v);
+    ++reads;
+    if (!v.consistent()) {
+      ++torn;
+      continue;
+    }
+    const std::uint64_t c = v.c[0];
+    if (c < last) ++backwards;
+    // A new value must be newer than the previous read; no new value must repeat it.
+    if (fresh ? !(c > last) : c != last) ++flag_wrong;
+    if (fresh) fresh_seen.store(++fresh_reads, std::memory_order_relaxed);
+    last = c;
+    if (writer_done) break;
+  }
+  writer.join();
+  const std::uint64_t written = final_value.load();
+  EXPECT_FALSE(timed_out) << "reader took only " << fresh_reads << " new values in the budget";
+  EXPECT_EQ(torn, 0U);
+  EXPECT_EQ(backwards, 0U);
+  EXPECT_EQ(flag_wrong, 0U);
+  EXPECT_EQ(last, written) << "after the writer finished, a read must give its final value";
+  EXPECT_GE(written, n);
+  EXPECT_GE(fresh_reads, min_fresh);
+  EXPECT_FALSE(lv->read(v));
+  EXPECT_TRUE(v.consistent());
+  EXPECT_EQ(v.c[0], written);
+  std::printf("[ figures  ] LatestValue<%zu B>: %llu writes, %llu reads, %llu new values seen\n",
+              sizeof(S), static_cast<unsigned long long>(written),
+              static_cast<unsigned long long>(reads),
+              static_cast<unsigned long long>(fresh_reads));
+}
+
+TEST(LatestValue, TwoThreadStressNoTornOrBackwardsValue) {
+  latest_value_stress<8>(env_count("PRIMAP_RT_STRESS_WRITES", 5000000ULL), 10000);
+}
+
+TEST(LatestValue, TwoThreadStressLargeStruct) {
+  // 1 KiB values: a copy spans 16 cache lines, a wide window for tearing if the protocol broke.
+  latest_value_stress<127>(env_count("PRIMAP_RT_STRESS_WRITES", 5000000ULL) / 5, 10000);
+}
+
+}  // namespace
