@@ -4,13 +4,26 @@
 # Works as root or through sudo.
 set -euo pipefail
 
+# Kernel image booted by the vcan microVM tests (tools/microvm/run-in-vm.sh): Debian calls it
+# linux-image-amd64, Ubuntu linux-image-generic. Keep whichever is installed, else take the one
+# apt offers (apt-cache policy), else (no package lists yet) go by /etc/os-release.
+installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q '^install ok installed$'; }
+offered() { apt-cache policy "$1" 2>/dev/null | grep -q 'Candidate: [^(]'; }
+kernel_pkg=linux-image-amd64
+if ! installed linux-image-amd64; then
+  if installed linux-image-generic || { offered linux-image-generic && ! offered linux-image-amd64; } ||
+    { ! offered linux-image-amd64 && grep -qsE '^ID(_LIKE)?=.*ubuntu' /etc/os-release; }; then
+    kernel_pkg=linux-image-generic
+  fi
+fi
+
 packages=(
   cmake ninja-build g++ pkg-config
   libeigen3-dev libgtest-dev libgmock-dev libbenchmark-dev
   liblcm-dev liblcm-bin
   python3 python3-matplotlib python3-numpy
   iproute2 can-utils rt-tests strace util-linux
-  qemu-system-x86 linux-image-amd64 busybox-static kmod cpio
+  qemu-system-x86 "$kernel_pkg" busybox-static kmod cpio xz-utils zstd
 )
 
 missing=()
