@@ -246,7 +246,7 @@ EOF
 
 if [[ $mode != vm ]]; then
   native_kind=""
-  if native_kind=$("$here/have-native-vcan.sh" 2>/dev/null) && ((needs_vm == 0)); then
+  if native_kind=$(bash "$here/have-native-vcan.sh" 2>/dev/null) && ((needs_vm == 0)); then
     run_native "$native_kind"
   fi
   if [[ $mode == native ]]; then
