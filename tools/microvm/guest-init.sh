@@ -42,12 +42,12 @@ uptime_s() { cut -d' ' -f1 /proc/uptime; }
 echo "${M}:BOOTED uptime=$(uptime_s)"
 hostname primap-vm
 
-# Stop every process but init: TERM, up to 2 s of grace, then KILL. Kernel threads have no exe.
+# Stop every process but init: TERM, up to 2 s of grace, then KILL. Kernel threads and zombies
+# have no resolvable exe; the test is a shell builtin, since a fork per process costs ~5 ms here.
 user_processes_left() {
   for p in /proc/[0-9]*; do
-    pid=${p#/proc/}
-    [ "$pid" = 1 ] && continue
-    readlink "$p/exe" >/dev/null 2>&1 && return 0
+    [ "$p" = /proc/1 ] && continue
+    [ -e "$p/exe" ] && return 0
   done
   return 1
 }

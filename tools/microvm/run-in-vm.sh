@@ -191,7 +191,7 @@ run_native() { # kind: netns | host
 created=""
 cleanup() { for i in \$created; do ip link delete dev "\$i" 2>/dev/null; done; }
 trap cleanup EXIT
-fail() { echo "run-in-vm(native): \$*" >&2; echo "\$*" >"$out/vm-setup-error.txt"; exit $EXIT_GUEST_SETUP; }
+fail() { echo "run-in-vm(native): \$*" >&2; echo "\$*" >$(sq "$out/vm-setup-error.txt"); exit $EXIT_GUEST_SETUP; }
 if [ "$kind" = netns ]; then
   # A sysfs of this namespace (the inherited one shows the host's interfaces).
   mount -t sysfs sysfs /sys || fail "mount -t sysfs in the new namespace failed"
@@ -211,7 +211,18 @@ PATH=$(sq "$stage/bin"):\$PATH
 export PATH
 . $(sq "$stage/env")
 cd $(sq "$stage/work") || fail "no work dir"
-timeout -k 2 $timeout sh $(sq "$stage/script.sh") </dev/null >>"\$OUT/guest.log" 2>&1
+# timeout(1) leads its own process group: after the script, whatever it left running gets
+# TERM, 2 s of grace, then KILL, as in the VM.
+timeout -k 2 $timeout sh $(sq "$stage/script.sh") </dev/null >>"\$OUT/guest.log" 2>&1 &
+tpid=\$!
+wait \$tpid
+rc=\$?
+if kill -TERM -\$tpid 2>/dev/null; then
+  n=0
+  while kill -0 -\$tpid 2>/dev/null && [ \$n -lt 20 ]; do sleep 0.1; n=\$((n + 1)); done
+  kill -KILL -\$tpid 2>/dev/null
+fi
+exit \$rc
 EOF
   : >"$out/guest.log"
   local start end rc=0 tail_pid=""
@@ -545,7 +556,9 @@ finish_vm() { # status exit_code message
     "boot_wall_s=${boot_s:-}" "guest_uptime_at_init_s=${guest_boot_uptime:-}" \
     "script_s=${script_s:-}" "total_wall_s=$total_s" "initramfs_bytes=$initrd_bytes" \
     "qemu_exit=$qrc" "smp=$smp" "mem_mib=$mem" "boot_image=$boot_image" "transfer=${transfer:-}"
-  note "vm kernel=$kver boot=${boot_s:+${boot_s}s}${boot_s:-none} total=${total_s}s status=$status rc=$rc"
+  local boot_txt=none
+  [[ -z $boot_s ]] || boot_txt=${boot_s}s
+  note "vm kernel=$kver boot=$boot_txt total=${total_s}s status=$status rc=$rc"
   [[ -z $msg ]] || note "$msg"
   exit "$rc"
 }
