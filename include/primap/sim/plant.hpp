@@ -1,0 +1,431 @@
+#pragma once
+/// \file sim/plant.hpp
+/// Simulated UW flexure jointed hexapod (FJH) in the pointing configuration of the paper
+/// (Section 3, Figures 1-3), following shared/reference/uw-fjh-model.md: the plant that the
+/// pointing loop of Figure 3 closes around, for the offline experiment (Section 4, Table 1,
+/// Figure 4) and for testing the control code without the rig.
+///
+/// ## Model
+/// - Dynamics (model page, "Dynamics"): base fixed, gravity carried by spring preload, small
+///   deviations dl [m] of the six strut lengths from nominal,
+///       (J^T Mx J + ms I) dl'' + b dl' + k dl = f + f_dist,    Mx = diag(Ixx, Iyy, Izz, m, m, m)
+///   with J the constant Jacobian of the paper's eq. (16) (dx = J dl, x = [alpha beta gamma tx ty
+///   tz]) from primap::CubicHexapod. State z = [dl; dl'] (12), input w = f + f_dist [N] (6).
+/// - Actuators (model page, "Actuator, amplifier, sensor"): the 16-bit DAC word c [counts]
+///   gives c / full_scale_counts * full_scale_volts [V]; a linear current amplifier gives
+///   amplifier_gain [A/V] times that; the voice coil gives coil_force_constant [N/A] times the
+///   current. Defaults: +/-32767 counts = +/-10 V = +/-2.5 A = +/-12.5 N (the model page rounds
+///   the full-scale force to k x stroke = 12.7 N; the chain of its own figures gives 12.5 N).
+/// - One sample of computation delay (model page: "Loop rate 2 kHz, one sample of computation
+///   delay"): the DAC word handed to step() at sample k (computed from the PSD reading of sample
+///   k) is applied over [t_{k+d}, t_{k+d+1}), d = computation_delay_samples.
+/// - Disturbance: optional, seeded, white strut forces, independent per strut, drawn once per
+///   sample and held over it (zero-order hold), RMS disturbance_force_rms_n per strut.
+/// - PSD behind a telescope of focal length f (paper, Section 3): the focused spot sits at
+///   f tan(theta + n) on each detector axis (theta the true pointing angle alpha or beta, n seeded
+///   white noise of RMS psd_noise_rms_rad, fresh every sample); translation does not move a
+///   focused spot. The detector position is converted by a psd_bits-bit converter over
+///   +/- f tan(psd_range_rad) (mid-tread rounding, clipped at the rails) and reported as the angle
+///   atan(counts * step / f). Defaults: 16 bits over +/- 5 mrad, 0.153 urad a count.
+/// - Kinematics for the PSD angles and the true pose: by default the constant J (pose = J dl, as
+///   the paper assumes); with exact_kinematics the pose whose exact inverse kinematics gives the
+///   strut lengths L + dl, found by Newton's method (CubicHexapod::forward_kinematics, warm-started
+///   from the previous pose). The dynamics stay linear in both cases.
+///
+/// ## Integration: exact zero-order-hold discretisation
+/// The forces are piecewise constant over a sample (DAC and disturbance are both held), so the
+/// sampled solution of the linear ODE is exact:
+///     z_{k+1} = Phi z_k + Gamma w_k,   Phi = e^{A T},   Gamma = int_0^T e^{A s} ds B,
+/// computed once at construction as the blocks of exp([[A, B], [0, 0]] T) with Eigen's
+/// scaling-and-squaring Pade matrix exponential (unsupported/Eigen/MatrixFunctions, Higham 2005).
+/// There is no integration error to tune; the per-sample cost is one 12x12 and one 12x6
+/// fixed-size matrix-vector product.
+///
+/// ## Real-time properties
+/// Construction validates the parameters and throws primap::invalid_argument naming the bad one.
+/// reset(), step(), set_state() and every accessor are noexcept, fixed-size and allocation-free
+/// and do no I/O. One owner (not thread-safe).
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <unsupported/Eigen/MatrixFunctions>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+
+#include "primap/hexapod.hpp"
+#include "primap/sim/random.hpp"
+#include "primap/status.hpp"
+
+namespace primap {
+
+/// Every proposed physical parameter of the simulated rig (uw-fjh-model.md), in one place, with
+/// the model page's values as defaults. A user with a real rig replaces these.
+struct PlantParameters {
+  /// Strut length and stroke (paper, Section 3).
+  HexapodGeometry geometry{};
+
+  // Dynamics (model page, "Dynamics": proposed).
+  double payload_mass_kg = 10.0;           ///< m [kg], > 0
+  double payload_inertia_xx_kgm2 = 0.15;   ///< Ixx about the payload frame origin [kg m^2], > 0
+  double payload_inertia_yy_kgm2 = 0.15;   ///< Iyy [kg m^2], > 0
+  double payload_inertia_zz_kgm2 = 0.25;   ///< Izz [kg m^2], > 0
+  double strut_moving_mass_kg = 0.2;       ///< ms, moving mass of each strut [kg], >= 0
+  double strut_stiffness_n_per_m = 2.0e4;  ///< k, axial stiffness of each strut [N/m], > 0
+  double strut_damping_ns_per_m = 20.0;    ///< b, axial damping of each strut [N s/m], >= 0
+
+  // Timing (model page: loop rate 2 kHz, one sample of computation delay).
+  double loop_rate_hz = 2000.0;       ///< sample rate of DAC, PSD and this simulation [Hz], > 0
+  int computation_delay_samples = 1;  ///< d in [0, HexapodPlant::kMaxDelaySamples]
+
+  // Actuator chain (paper: 16-bit DAC, linear current amplifier, voice coil; values proposed).
+  int dac_full_scale_counts = 32767;         ///< DAC word giving full-scale volts, in [1, 32767]
+  double dac_full_scale_volts = 10.0;        ///< [V] at dac_full_scale_counts, > 0
+  double amplifier_gain_a_per_v = 0.25;      ///< linear current amplifier [A/V], > 0
+  double coil_force_constant_n_per_a = 5.0;  ///< voice coil [N/A], > 0
+
+  // PSD (paper: behind a telescope of focal length 1 m; converter and noise proposed).
+  double psd_focal_length_m = 1.0;  ///< effective focal length f [m], > 0
+  double psd_range_rad = 5.0e-3;    ///< detector half-range as an angle [rad], in (0, pi/4]
+  int psd_bits = 16;                ///< converter resolution [bits], in [2, 24]
+  double psd_noise_rms_rad = 0.3e-6;  ///< white noise per axis, angle-equivalent [rad], >= 0
+
+  // Disturbance (model page: "about 0.1 N RMS ... it is a calibration"; 0 switches it off).
+  double disturbance_force_rms_n = 0.1;  ///< white strut-force disturbance per strut [N], >= 0
+
+  /// Seeds the PSD noise (stream 1) and the disturbance (stream 2): the same seed reproduces the
+  /// same run; the two sources are independent.
+  std::uint64_t seed = 1;
+
+  /// false: PSD angles and true pose from the constant J (pose = J dl, the paper's assumption);
+  /// true: from the exact forward kinematics of the strut lengths (Newton).
+  bool exact_kinematics = false;
+
+  /// Full-scale strut force [N] = volts * amplifier gain * force constant (12.5 N by default).
+  double full_scale_force_n() const noexcept {
+    return dac_full_scale_volts * amplifier_gain_a_per_v * coil_force_constant_n_per_a;
+  }
+  /// Strut force of one DAC count [N/count] (3.815e-4 N by default).
+  double force_per_count_n() const noexcept {
+    return full_scale_force_n() / static_cast<double>(dac_full_scale_counts);
+  }
+  /// One PSD count as an angle at the centre of the range [rad] (0.1526 urad by default).
+  double psd_step_rad() const noexcept {
+    return std::atan(2.0 * std::tan(psd_range_rad) / std::ldexp(1.0, psd_bits));
+  }
+};
+
+/// One PSD sample: the measured pointing angles as the controller sees them.
+struct PsdReading {
+  double alpha = 0.0;             ///< measured alpha [rad]: noisy, quantised, clipped
+  double beta = 0.0;              ///< measured beta [rad]
+  std::int32_t alpha_counts = 0;  ///< raw converter word of the alpha axis [counts]
+  std::int32_t beta_counts = 0;   ///< raw converter word of the beta axis [counts]
+  bool alpha_clipped = false;     ///< spot beyond the detector range on the alpha axis (railed)
+  bool beta_clipped = false;      ///< as alpha_clipped for beta
+  /// Exact kinematics only: false if forward kinematics failed this sample (the previous pose
+  /// was kept). Always true with the constant J.
+  bool kinematics_ok = true;
+};
+
+/// One DAC word per strut, struts 1..6 at indices 0..5 [counts].
+using DacCommand = std::array<std::int16_t, 6>;
+
+namespace detail {
+namespace plant {
+
+inline std::string fmt(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return buf;
+}
+
+[[noreturn]] inline void fail(const std::string& what) {
+  throw invalid_argument("PlantParameters: " + what);
+}
+
+inline void require(bool ok, const char* name, double value, const char* allowed) {
+  if (!ok) fail(std::string(name) + " must be " + allowed + ", got " + fmt(value));
+}
+
+}  // namespace plant
+}  // namespace detail
+
+/// The simulated FJH (see the file comment for the model and the integration scheme).
+///
+/// Invariants: the parameters are valid; Phi and Gamma belong to them; the state is finite.
+class HexapodPlant {
+ public:
+  static constexpr int kStruts = 6;
+  static constexpr int kStates = 12;
+  static constexpr int kMaxDelaySamples = 8;  ///< capacity of the computation-delay line
+
+  using Vector2 = Eigen::Vector2d;
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  using Matrix6 = Eigen::Matrix<double, 6, 6>;
+  using StateVector = Eigen::Matrix<double, kStates, 1>;
+  using StateMatrix = Eigen::Matrix<double, kStates, kStates>;
+  using InputMatrix = Eigen::Matrix<double, kStates, kStruts>;
+  using Pose = CubicHexapod::Pose;
+
+  /// Validates `p` (throws primap::invalid_argument naming the parameter, its value and the
+  /// allowed range), builds the geometry, the joint-space mass matrix and the exact ZOH
+  /// discretisation, and resets the plant.
+  explicit HexapodPlant(const PlantParameters& p = PlantParameters{})
+      : params_(validated(p)), hexapod_(params_.geometry) {
+    const PlantParameters& q = params_;
+    J_ = hexapod_.jacobian();
+    Matrix6 mx = Matrix6::Zero();
+    mx.diagonal() << q.payload_inertia_xx_kgm2, q.payload_inertia_yy_kgm2,
+        q.payload_inertia_zz_kgm2, q.payload_mass_kg, q.payload_mass_kg, q.payload_mass_kg;
+    mass_ = J_.transpose() * mx * J_ + q.strut_moving_mass_kg * Matrix6::Identity();
+    mass_ = 0.5 * (mass_ + mass_.transpose());  // exactly symmetric
+    const Eigen::LLT<Matrix6> llt(mass_);
+    if (llt.info() != Eigen::Success) {
+      detail::plant::fail("the joint-space mass matrix J^T Mx J + ms I is not positive definite");
+    }
+    const Matrix6 m_inv = llt.solve(Matrix6::Identity());
+    a_.setZero();
+    a_.topRightCorner<6, 6>().setIdentity();
+    a_.bottomLeftCorner<6, 6>() = -q.strut_stiffness_n_per_m * m_inv;
+    a_.bottomRightCorner<6, 6>() = -q.strut_damping_ns_per_m * m_inv;
+    b_.setZero();
+    b_.bottomRows<6>() = m_inv;
+    // exp([[A, B], [0, 0]] T) = [[Phi, Gamma], [0, I]].
+    Eigen::Matrix<double, kStates + kStruts, kStates + kStruts> aug;
+    aug.setZero();
+    aug.topLeftCorner<kStates, kStates>() = a_ * sample_time_s();
+    aug.topRightCorner<kStates, kStruts>() = b_ * sample_time_s();
+    const Eigen::Matrix<double, kStates + kStruts, kStates + kStruts> e = aug.exp();
+    phi_ = e.topLeftCorner<kStates, kStates>();
+    gamma_ = e.topRightCorner<kStates, kStruts>();
+    if (!phi_.allFinite() || !gamma_.allFinite()) {
+      detail::plant::fail("the zero-order-hold discretisation is not finite (check the rates)");
+    }
+    reset();
+  }
+
+  /// Back to rest at the nominal pose: zero state, empty delay line (zero DAC words), noise and
+  /// disturbance generators re-seeded from `seed`, time 0, and a fresh PSD sample.
+  void reset() noexcept {
+    z_.setZero();
+    for (DacCommand& d : delay_line_) d.fill(0);
+    delay_head_ = 0;
+    applied_.fill(0);
+    actuator_force_.setZero();
+    disturbance_.setZero();
+    noise_ = detail::NormalSource(params_.seed, 1);
+    disturbance_source_ = detail::NormalSource(params_.seed, 2);
+    steps_ = 0;
+    pose_.setZero();
+    update_outputs();
+  }
+
+  /// Advances one sample T = 1 / loop_rate_hz. `dac` is the command computed from the current
+  /// psd(); because of the computation delay the DAC word applied over this sample is the one
+  /// handed in d samples ago (zeros at the start). Exact for the held forces (ZOH), then a new
+  /// PSD sample (fresh noise) is taken at the end of the interval.
+  void step(const DacCommand& dac) noexcept {
+    const int d = params_.computation_delay_samples;
+    if (d == 0) {
+      applied_ = dac;
+    } else {
+      applied_ = delay_line_[delay_head_];
+      delay_line_[delay_head_] = dac;
+      delay_head_ = (delay_head_ + 1) % d;
+    }
+    const double fpc = force_per_count_;
+    for (int i = 0; i < kStruts; ++i) actuator_force_(i) = fpc * static_cast<double>(applied_[i]);
+    if (params_.disturbance_force_rms_n > 0.0) {
+      for (int i = 0; i < kStruts; ++i) {
+        disturbance_(i) = params_.disturbance_force_rms_n * disturbance_source_.next();
+      }
+    }
+    StateVector next;
+    next.noalias() = phi_ * z_;
+    next.noalias() += gamma_ * (actuator_force_ + disturbance_);
+    z_ = next;
+    ++steps_;
+    update_outputs();
+  }
+
+  /// Sets the mechanical state (strut displacements [m] and velocities [m/s]) and takes a fresh
+  /// PSD sample; the delay line, time and generators are kept. Returns
+  /// Status::non_finite_input (nothing changed) if an entry is NaN/Inf.
+  Status set_state(const Vector6& dl, const Vector6& dl_dot) noexcept {
+    if (!dl.allFinite() || !dl_dot.allFinite()) return Status::non_finite_input;
+    z_.head<6>() = dl;
+    z_.tail<6>() = dl_dot;
+    update_outputs();
+    return Status::ok;
+  }
+
+  /// The PSD sample at the current time (taken at the end of the last step(), or by reset()).
+  const PsdReading& psd() const noexcept { return psd_; }
+  /// True pose [alpha beta gamma tx ty tz] [rad, rad, rad, m, m, m]: J dl, or the exact forward
+  /// kinematics with exact_kinematics.
+  const Pose& pose() const noexcept { return pose_; }
+  /// True pointing angles (alpha, beta) [rad] without sensor effects.
+  Vector2 pointing() const noexcept { return pose_.head<2>(); }
+  /// Strut length changes from nominal dl [m].
+  Vector6 strut_displacements() const noexcept { return z_.head<6>(); }
+  /// Strut velocities dl' [m/s].
+  Vector6 strut_velocities() const noexcept { return z_.tail<6>(); }
+  /// Full state [dl; dl'] [m, m/s].
+  const StateVector& state() const noexcept { return z_; }
+  /// DAC words applied over the last sample (after the computation delay) [counts].
+  const DacCommand& applied_dac() const noexcept { return applied_; }
+  /// Coil currents over the last sample [A]: counts -> volts -> amplifier.
+  Vector6 coil_currents() const noexcept {
+    return actuator_force_ / params_.coil_force_constant_n_per_a;
+  }
+  /// Actuator forces over the last sample [N].
+  const Vector6& actuator_forces() const noexcept { return actuator_force_; }
+  /// Disturbance forces over the last sample [N] (zero when switched off).
+  const Vector6& disturbance_forces() const noexcept { return disturbance_; }
+  /// Mechanical energy 1/2 dl'^T M dl' + 1/2 k |dl|^2 [J].
+  double energy() const noexcept {
+    const Vector6 v = z_.tail<6>();
+    return 0.5 * v.dot(mass_ * v) + 0.5 * params_.strut_stiffness_n_per_m * z_.head<6>().squaredNorm();
+  }
+  /// True if every |dl_i| is within the stroke.
+  bool within_stroke() const noexcept {
+    return z_.head<6>().cwiseAbs().maxCoeff() <= params_.geometry.stroke;
+  }
+  /// Samples taken since reset() and the simulated time [s].
+  long steps() const noexcept { return steps_; }
+  double time_s() const noexcept { return static_cast<double>(steps_) * sample_time_s(); }
+  double sample_time_s() const noexcept { return 1.0 / params_.loop_rate_hz; }
+
+  const PlantParameters& parameters() const noexcept { return params_; }
+  const CubicHexapod& hexapod() const noexcept { return hexapod_; }
+  /// The constant J (eq. 16) used by the dynamics [rad/m | -].
+  const Matrix6& jacobian() const noexcept { return J_; }
+  /// Joint-space mass matrix J^T Mx J + ms I [kg].
+  const Matrix6& mass_matrix() const noexcept { return mass_; }
+  /// Continuous model z' = A z + B w (w = strut forces [N]).
+  const StateMatrix& continuous_state_matrix() const noexcept { return a_; }
+  const InputMatrix& continuous_input_matrix() const noexcept { return b_; }
+  /// Exact ZOH discretisation at the loop rate: z_{k+1} = Phi z_k + Gamma w_k.
+  const StateMatrix& discrete_state_matrix() const noexcept { return phi_; }
+  const InputMatrix& discrete_input_matrix() const noexcept { return gamma_; }
+  /// Strut force per DAC count [N/count].
+  double force_per_count_n() const noexcept { return force_per_count_; }
+
+ private:
+  static PlantParameters validated(const PlantParameters& p) {
+    using detail::plant::require;
+    const auto pos = [](double v) { return std::isfinite(v) && v > 0.0; };
+    const auto nonneg = [](double v) { return std::isfinite(v) && v >= 0.0; };
+    CubicHexapod check(p.geometry);  // throws with its own message on a bad geometry
+    (void)check;
+    require(pos(p.payload_mass_kg), "payload_mass_kg", p.payload_mass_kg, "finite and > 0 [kg]");
+    require(pos(p.payload_inertia_xx_kgm2), "payload_inertia_xx_kgm2", p.payload_inertia_xx_kgm2,
+            "finite and > 0 [kg m^2]");
+    require(pos(p.payload_inertia_yy_kgm2), "payload_inertia_yy_kgm2", p.payload_inertia_yy_kgm2,
+            "finite and > 0 [kg m^2]");
+    require(pos(p.payload_inertia_zz_kgm2), "payload_inertia_zz_kgm2", p.payload_inertia_zz_kgm2,
+            "finite and > 0 [kg m^2]");
+    require(nonneg(p.strut_moving_mass_kg), "strut_moving_mass_kg", p.strut_moving_mass_kg,
+            "finite and >= 0 [kg]");
+    require(pos(p.strut_stiffness_n_per_m), "strut_stiffness_n_per_m", p.strut_stiffness_n_per_m,
+            "finite and > 0 [N/m]");
+    require(nonneg(p.strut_damping_ns_per_m), "strut_damping_ns_per_m", p.strut_damping_ns_per_m,
+            "finite and >= 0 [N s/m]");
+    require(pos(p.loop_rate_hz), "loop_rate_hz", p.loop_rate_hz, "finite and > 0 [Hz]");
+    require(p.computation_delay_samples >= 0 && p.computation_delay_samples <= kMaxDelaySamples,
+            "computation_delay_samples", p.computation_delay_samples, "in [0, 8] [samples]");
+    require(p.dac_full_scale_counts >= 1 && p.dac_full_scale_counts <= 32767,
+            "dac_full_scale_counts", p.dac_full_scale_counts, "in [1, 32767] [counts]");
+    require(pos(p.dac_full_scale_volts), "dac_full_scale_volts", p.dac_full_scale_volts,
+            "finite and > 0 [V]");
+    require(pos(p.amplifier_gain_a_per_v), "amplifier_gain_a_per_v", p.amplifier_gain_a_per_v,
+            "finite and > 0 [A/V]");
+    require(pos(p.coil_force_constant_n_per_a), "coil_force_constant_n_per_a",
+            p.coil_force_constant_n_per_a, "finite and > 0 [N/A]");
+    require(pos(p.psd_focal_length_m), "psd_focal_length_m", p.psd_focal_length_m,
+            "finite and > 0 [m]");
+    require(pos(p.psd_range_rad) && p.psd_range_rad <= 0.7853981633974483, "psd_range_rad",
+            p.psd_range_rad, "finite and in (0, pi/4] [rad]");
+    require(p.psd_bits >= 2 && p.psd_bits <= 24, "psd_bits", p.psd_bits, "in [2, 24]");
+    require(nonneg(p.psd_noise_rms_rad), "psd_noise_rms_rad", p.psd_noise_rms_rad,
+            "finite and >= 0 [rad]");
+    require(nonneg(p.disturbance_force_rms_n), "disturbance_force_rms_n",
+            p.disturbance_force_rms_n, "finite and >= 0 [N]");
+    return p;
+  }
+
+  /// Pose from the strut displacements, then a PSD sample of it.
+  void update_outputs() noexcept {
+    bool kin_ok = true;
+    const Vector6 dl = z_.head<6>();
+    if (params_.exact_kinematics) {
+      const Vector6 lengths = Vector6::Constant(params_.geometry.strut_length) + dl;
+      Pose x;
+      if (hexapod_.forward_kinematics(lengths, pose_, x) == Status::ok) {
+        pose_ = x;
+      } else if (hexapod_.forward_kinematics(lengths, x) == Status::ok) {  // cold start
+        pose_ = x;
+      } else {
+        kin_ok = false;  // keep the previous pose
+      }
+    } else {
+      pose_.noalias() = J_ * dl;
+    }
+    PsdReading r;
+    r.kinematics_ok = kin_ok;
+    sample_axis(pose_(0), r.alpha, r.alpha_counts, r.alpha_clipped);
+    sample_axis(pose_(1), r.beta, r.beta_counts, r.beta_clipped);
+    psd_ = r;
+  }
+
+  /// Optics, noise, converter of one PSD axis (file comment).
+  void sample_axis(double theta, double& angle, std::int32_t& counts, bool& clipped) noexcept {
+    const double noisy = theta + params_.psd_noise_rms_rad * noise_.next();
+    const double spot = params_.psd_focal_length_m * std::tan(noisy);  // [m] on the detector
+    const double code = std::nearbyint(spot / psd_step_m_);
+    clipped = false;
+    double c = code;
+    if (!(c <= psd_max_code_)) {  // also catches NaN
+      c = psd_max_code_;
+      clipped = true;
+    } else if (c < psd_min_code_) {
+      c = psd_min_code_;
+      clipped = true;
+    }
+    counts = static_cast<std::int32_t>(c);
+    angle = std::atan(c * psd_step_m_ / params_.psd_focal_length_m);
+  }
+
+  PlantParameters params_;
+  CubicHexapod hexapod_;
+  Matrix6 J_;
+  Matrix6 mass_;
+  StateMatrix a_;
+  InputMatrix b_;
+  StateMatrix phi_;
+  InputMatrix gamma_;
+  double force_per_count_ = params_.force_per_count_n();
+  /// Converter step on the detector [m] and code range.
+  double psd_step_m_ = 2.0 * params_.psd_focal_length_m * std::tan(params_.psd_range_rad) /
+                       std::ldexp(1.0, params_.psd_bits);
+  double psd_max_code_ = std::ldexp(1.0, params_.psd_bits - 1) - 1.0;
+  double psd_min_code_ = -std::ldexp(1.0, params_.psd_bits - 1);
+
+  StateVector z_;
+  std::array<DacCommand, kMaxDelaySamples> delay_line_{};
+  int delay_head_ = 0;
+  DacCommand applied_{};
+  Vector6 actuator_force_;
+  Vector6 disturbance_;
+  detail::NormalSource noise_;
+  detail::NormalSource disturbance_source_;
+  long steps_ = 0;
+  Pose pose_;
+  PsdReading psd_{};
+};
+
+}  // namespace primap
