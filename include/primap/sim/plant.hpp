@@ -131,7 +131,8 @@ struct PsdReading {
   bool kinematics_ok = true;
 };
 
-/// One DAC word per strut, struts 1..6 at indices 0..5 [counts].
+/// One DAC word per strut, struts 1..6 at indices 0..5 [counts]. (controller.hpp declares the
+/// same alias, so the simulator does not depend on the controller or the other way round.)
 using DacCommand = std::array<std::int16_t, 6>;
 
 namespace detail {

@@ -1,0 +1,288 @@
+#pragma once
+/// \file controller.hpp
+/// One control cycle of the paper's prioritized 2-DOF tracking loop (Section 3, Figure 3),
+/// shared by the offline experiment (primap-experiment) and the real-time daemon.
+///
+/// Per cycle:
+///  1. errors e = (alpha_d - alpha, beta_d - beta) [rad] from the command and the PSD reading;
+///  2. the compensators G_alpha, G_beta give the desired MDOF displacements
+///     dxm = (d alpha_d, d beta_d) [rad] (their outputs are displacements from the nominal pose);
+///  3. with the desired SDOF displacements dxs = (d gamma_d, d tx_d, d ty_d, d tz_d)
+///     [rad, m, m, m] and the desired joint displacements dld [m] (both zero by default, settable
+///     between cycles), the prioritized mapping in displacement form (paper, Section 3: "all the
+///     results in Section 2 still hold by replacing velocities with displacements") gives
+///         dl = Gm dxm + Gq dld + Gs dxs       (VelocityMapping<6, 2, 4>)
+///     which meets Jm dl = dxm exactly (eq. 5) and minimises ||W1 (dl - dld)||^2 +
+///     ||W2 (Js dl - dxs)||^2 (eq. 6): Theorem 2.4 (eq. 10) for the default W2 = 0, Theorem 2.3
+///     or 2.5 for other weights (theorems.md);
+///  4. each strut displacement is clamped to the stroke, +/- stroke_m;
+///  5. converted to a DAC word (see "DAC conversion") and clamped to +/- dac_full_scale_counts.
+///
+/// ## DAC conversion
+/// The strut force of a DAC word c is F_fs c / N_fs (F_fs = dac_full_scale_force_n at
+/// N_fs = dac_full_scale_counts; 12.5 N at 32767 counts for the rig model: 10 V x 0.25 A/V x
+/// 5 N/A). A static strut force f deflects the struts by f / k (the joint-space stiffness is
+/// k I), so the word that holds a strut displacement dl is
+///     c = round(k dl N_fs / F_fs)      [counts]   (52.4 counts/um by default)
+/// and the DC gain from commanded to actual strut displacement is one. With the defaults the
+/// DAC range (+/- 12.5 N = +/- 625 um) is slightly smaller than the stroke (+/- 635 um), so near
+/// the end of the stroke the DAC saturates first; both are reported.
+///
+/// ## Real-time properties
+/// The constructor validates and throws primap::invalid_argument naming the parameter. step(),
+/// set_weights(), set_secondary_target(), set_joint_target(), reset() and all accessors are
+/// noexcept, allocation-free, lock-free, fixed-size and do no I/O. Bad input changes nothing
+/// and is reported through the Status. One owner (the control thread).
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <string>
+
+#include "primap/command.hpp"
+#include "primap/compensator.hpp"
+#include "primap/hexapod.hpp"
+#include "primap/status.hpp"
+#include "primap/velocity_mapping.hpp"
+
+namespace primap {
+
+/// One DAC word per strut, struts 1..6 at indices 0..5 [counts]. (sim/plant.hpp declares the
+/// same alias; redeclaring an alias to the same type is allowed.)
+using DacCommand = std::array<std::int16_t, 6>;
+
+/// The compensator type of the pointing loop: up to 4 second-order sections, double precision
+/// (the double integrator's poles at z = 1 need it).
+using PointingCompensator = Compensator<4, double>;
+
+/// The prioritized mapping of the pointing task: 6 struts, MDOF (alpha, beta), SDOF
+/// (gamma, tx, ty, tz) (paper, Section 3).
+using PointingMapping = VelocityMapping<6, 2, 4>;
+
+/// Configuration of a PointingController. Defaults are the rig model's (uw-fjh-model.md) and the
+/// paper's Wa weighting with W2 = 0 (Theorem 2.4).
+struct ControllerParameters {
+  /// Task Jacobian J of eq. (16), dx = J dl, rows [alpha beta gamma tx ty tz] [rad/m | -];
+  /// rows 0, 1 are Jm. Default: the nominal J of the UW FJH geometry.
+  Eigen::Matrix<double, 6, 6> jacobian = CubicHexapod{}.jacobian();
+  /// W1, joint-space weight, nonsingular or zero (default Wa = I).
+  Eigen::Matrix<double, 6, 6> joint_weight = Eigen::Matrix<double, 6, 6>::Identity();
+  /// W2, SDOF weight, nonsingular or zero (default 0: Theorem 2.4).
+  Eigen::Matrix<double, 4, 4> secondary_weight = Eigen::Matrix<double, 4, 4>::Zero();
+  /// k used by the DAC conversion [N/m], finite and > 0.
+  double strut_stiffness_n_per_m = 2.0e4;
+  /// Strut force at dac_full_scale_counts [N], finite and > 0 (10 V x 0.25 A/V x 5 N/A).
+  double dac_full_scale_force_n = 12.5;
+  /// Full-scale DAC word and saturation limit [counts], in [1, 32767].
+  int dac_full_scale_counts = 32767;
+  /// Strut stroke: commands are clamped to +/- stroke_m [m], finite and > 0.
+  double stroke_m = 0.000635;
+};
+
+/// What one control cycle did.
+struct ControlOutput {
+  using Vector2 = Eigen::Vector2d;
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  /// Words for the six DACs [counts]; after a rejected cycle, the previous words.
+  DacCommand dac{};
+  /// Tracking errors (alpha_d - alpha, beta_d - beta) [rad].
+  Vector2 error = Vector2::Zero();
+  /// Compensator outputs = desired MDOF displacements (d alpha_d, d beta_d) [rad].
+  Vector2 mdof_command = Vector2::Zero();
+  /// Mapping output before any limit [m]; Jm strut_request == mdof_command (eq. 5).
+  Vector6 strut_request = Vector6::Zero();
+  /// strut_request clamped to the stroke [m] (what the DAC words encode, before DAC rounding).
+  Vector6 strut_command = Vector6::Zero();
+  /// Bit i set: strut i+1 was clamped to the stroke this cycle.
+  std::uint8_t stroke_limited = 0;
+  /// Bit i set: strut i+1's word was clamped to +/- dac_full_scale_counts this cycle.
+  std::uint8_t dac_saturated = 0;
+  /// A compensator's output was clamped to its limits (anti-windup active).
+  bool compensator_saturated = false;
+  /// ok; saturated (any of the three limits above acted; output valid); non_finite_input (a
+  /// NaN/Inf measurement or command: nothing changed, previous words kept); out_of_range (a
+  /// compensator overflowed and held its last output).
+  Status status = Status::ok;
+};
+
+/// The pointing controller of Figure 3 (see the file comment).
+///
+/// Invariant: the mapping gains, compensators and conversion constants always form a valid,
+/// validated configuration; last() holds the last accepted cycle.
+class PointingController {
+ public:
+  using Vector2 = Eigen::Vector2d;
+  using Vector4 = Eigen::Vector4d;
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  using Matrix6 = Eigen::Matrix<double, 6, 6>;
+  using Matrix4 = Eigen::Matrix<double, 4, 4>;
+
+  /// \param p        jacobian, weights, conversion and limits (see ControllerParameters)
+  /// \param g_alpha  G_alpha, run on the alpha error [rad -> rad]; copied
+  /// \param g_beta   G_beta, run on the beta error [rad -> rad]; copied
+  /// \throws primap::invalid_argument naming the parameter: non-positive or non-finite
+  ///         strut_stiffness_n_per_m, dac_full_scale_force_n or stroke_m, dac_full_scale_counts
+  ///         outside [1, 32767], an unconfigured compensator, compensators at different sample
+  ///         rates, or a mapping that VelocityMapping rejects (its message).
+  PointingController(const ControllerParameters& p, const PointingCompensator& g_alpha,
+                     const PointingCompensator& g_beta)
+      : params_(validated(p, g_alpha, g_beta)),
+        mapping_(p.jacobian, p.joint_weight, p.secondary_weight),
+        g_alpha_(g_alpha),
+        g_beta_(g_beta),
+        counts_per_metre_(p.strut_stiffness_n_per_m * static_cast<double>(p.dac_full_scale_counts) /
+                          p.dac_full_scale_force_n) {
+    g_alpha_.reset();
+    g_beta_.reset();
+  }
+
+  /// One control cycle (file comment, steps 1-5) from the measured angles and the command
+  /// [rad]. Returns the cycle's report (also kept as last()). On a non-finite input nothing
+  /// changes (compensator states, previous DAC words) and the status is non_finite_input.
+  const ControlOutput& step(const PointingCommand& measured, const PointingCommand& command) noexcept {
+    if (!std::isfinite(measured.alpha) || !std::isfinite(measured.beta) ||
+        !std::isfinite(command.alpha) || !std::isfinite(command.beta)) {
+      out_.status = Status::non_finite_input;
+      return out_;
+    }
+    ControlOutput o;
+    o.error << command.alpha - measured.alpha, command.beta - measured.beta;
+    double ua = 0.0, ub = 0.0;
+    const Status sa = g_alpha_.step(o.error(0), ua);
+    const Status sb = g_beta_.step(o.error(1), ub);
+    o.mdof_command << ua, ub;
+    o.compensator_saturated = sa == Status::saturated || sb == Status::saturated;
+    const bool overflow = sa == Status::out_of_range || sb == Status::out_of_range;
+    o.strut_request = mapping_.map(o.mdof_command, secondary_target_, joint_target_);
+    const double stroke = params_.stroke_m;
+    const double full = static_cast<double>(params_.dac_full_scale_counts);
+    for (int i = 0; i < 6; ++i) {
+      double dl = o.strut_request(i);
+      if (dl > stroke) {
+        dl = stroke;
+        o.stroke_limited = static_cast<std::uint8_t>(o.stroke_limited | (1u << i));
+      } else if (dl < -stroke) {
+        dl = -stroke;
+        o.stroke_limited = static_cast<std::uint8_t>(o.stroke_limited | (1u << i));
+      }
+      o.strut_command(i) = dl;
+      double c = std::nearbyint(dl * counts_per_metre_);
+      if (c > full) {
+        c = full;
+        o.dac_saturated = static_cast<std::uint8_t>(o.dac_saturated | (1u << i));
+      } else if (c < -full) {
+        c = -full;
+        o.dac_saturated = static_cast<std::uint8_t>(o.dac_saturated | (1u << i));
+      }
+      o.dac[static_cast<std::size_t>(i)] = static_cast<std::int16_t>(c);
+    }
+    if (overflow) {
+      o.status = Status::out_of_range;
+    } else if (o.compensator_saturated || o.stroke_limited != 0 || o.dac_saturated != 0) {
+      o.status = Status::saturated;
+    } else {
+      o.status = Status::ok;
+    }
+    out_ = o;
+    return out_;
+  }
+
+  /// Replaces W1 and W2 between cycles (e.g. Wa -> Wb): noexcept, allocation-free. On failure
+  /// (non-finite, singular-but-nonzero, both zero) returns why and keeps the previous weights.
+  Status set_weights(const Matrix6& W1, const Matrix4& W2) noexcept {
+    return mapping_.set_weights(W1, W2);
+  }
+
+  /// Desired SDOF displacements (d gamma_d, d tx_d, d ty_d, d tz_d) [rad, m, m, m] from the next
+  /// cycle on. Only weighted through W2 (no effect with W2 = 0). Non-finite: rejected, kept.
+  Status set_secondary_target(const Vector4& dxs) noexcept {
+    if (!dxs.allFinite()) return Status::non_finite_input;
+    secondary_target_ = dxs;
+    return Status::ok;
+  }
+
+  /// Desired joint displacements dld [m] from the next cycle on (the paper's experiment uses 0).
+  /// Only weighted through W1. Non-finite: rejected, kept.
+  Status set_joint_target(const Vector6& dld) noexcept {
+    if (!dld.allFinite()) return Status::non_finite_input;
+    joint_target_ = dld;
+    return Status::ok;
+  }
+
+  /// Zeroes the compensator states and the report (DAC words 0). Weights, targets and limits are
+  /// configuration and are kept.
+  void reset() noexcept {
+    g_alpha_.reset();
+    g_beta_.reset();
+    out_ = ControlOutput{};
+  }
+
+  /// The safe output: every DAC word 0 (no coil current, struts at their spring equilibrium).
+  static constexpr DacCommand safe_output() noexcept { return DacCommand{}; }
+
+  /// The last accepted cycle (zero words after construction and reset()).
+  const ControlOutput& last() const noexcept { return out_; }
+  /// k N_fs / F_fs [counts/m] (file comment, "DAC conversion").
+  double counts_per_metre() const noexcept { return counts_per_metre_; }
+  const PointingMapping& mapping() const noexcept { return mapping_; }
+  const PointingCompensator& g_alpha() const noexcept { return g_alpha_; }
+  const PointingCompensator& g_beta() const noexcept { return g_beta_; }
+  const ControllerParameters& parameters() const noexcept { return params_; }
+  const Vector4& secondary_target() const noexcept { return secondary_target_; }
+  const Vector6& joint_target() const noexcept { return joint_target_; }
+
+ private:
+  static std::string fmt(double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.9g", v);
+    return buf;
+  }
+
+  static const ControllerParameters& validated(const ControllerParameters& p,
+                                               const PointingCompensator& ga,
+                                               const PointingCompensator& gb) {
+    const auto fail = [](const std::string& what) {
+      throw invalid_argument("PointingController: " + what);
+    };
+    if (!(std::isfinite(p.strut_stiffness_n_per_m) && p.strut_stiffness_n_per_m > 0.0)) {
+      fail("strut_stiffness_n_per_m must be finite and > 0 [N/m], got " +
+           fmt(p.strut_stiffness_n_per_m));
+    }
+    if (!(std::isfinite(p.dac_full_scale_force_n) && p.dac_full_scale_force_n > 0.0)) {
+      fail("dac_full_scale_force_n must be finite and > 0 [N], got " +
+           fmt(p.dac_full_scale_force_n));
+    }
+    if (p.dac_full_scale_counts < 1 || p.dac_full_scale_counts > 32767) {
+      fail("dac_full_scale_counts must be in [1, 32767] (a 16-bit DAC word), got " +
+           std::to_string(p.dac_full_scale_counts));
+    }
+    if (!(std::isfinite(p.stroke_m) && p.stroke_m > 0.0)) {
+      fail("stroke_m must be finite and > 0 [m], got " + fmt(p.stroke_m));
+    }
+    if (ga.gain() == 0.0 || ga.sample_rate_hz() <= 0.0) {
+      fail("g_alpha is not configured (default-constructed compensator)");
+    }
+    if (gb.gain() == 0.0 || gb.sample_rate_hz() <= 0.0) {
+      fail("g_beta is not configured (default-constructed compensator)");
+    }
+    if (ga.sample_rate_hz() != gb.sample_rate_hz()) {
+      fail("g_alpha and g_beta must run at the same sample rate, got " +
+           fmt(ga.sample_rate_hz()) + " Hz and " + fmt(gb.sample_rate_hz()) + " Hz");
+    }
+    return p;
+  }
+
+  ControllerParameters params_;
+  PointingMapping mapping_;
+  PointingCompensator g_alpha_;
+  PointingCompensator g_beta_;
+  double counts_per_metre_;
+  Vector4 secondary_target_ = Vector4::Zero();
+  Vector6 joint_target_ = Vector6::Zero();
+  ControlOutput out_{};
+};
+
+}  // namespace primap

@@ -1,0 +1,332 @@
+// Tests of include/primap/controller.hpp: one cycle of the paper's Figure 3. References: the DAC
+// conversion worked by hand, the small-motion Jl of the cubic hexapod (for Wa the mapping is
+// Jm+ = Jl[:, 0:2]), the weighted minimum-norm identity of Theorem 2.4 and the closed form
+// Jm+ vmd + (I - Jm+ Jm) qd for W1 = I, and an independent copy of each compensator.
+
+#include "alloc_guard.hpp"  // exactly one TU of this executable
+
+#include "primap/controller.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <limits>
+
+namespace {
+
+using primap::ControllerParameters;
+using primap::ControlOutput;
+using primap::CubicHexapod;
+using primap::DacCommand;
+using primap::DiscreteSection;
+using primap::PointingCommand;
+using primap::PointingCompensator;
+using primap::PointingController;
+using primap::Status;
+using Vector2 = Eigen::Vector2d;
+using Vector4 = Eigen::Vector4d;
+using Vector6 = Eigen::Matrix<double, 6, 1>;
+using Matrix6 = Eigen::Matrix<double, 6, 6>;
+using Matrix4 = Eigen::Matrix<double, 4, 4>;
+using Matrix26 = Eigen::Matrix<double, 2, 6>;
+using testing::HasSubstr;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+/// u = gain * e: a pure gain, so the cycle's arithmetic can be checked by hand.
+PointingCompensator proportional(double gain) {
+  return PointingCompensator::from_discrete({DiscreteSection{}}, gain, 2000.0);
+}
+
+/// A compensator with memory (integrator plus lead), to check the controller drives it right.
+PointingCompensator dynamic() {
+  primap::ContinuousDesign d;
+  d.sections = {primap::integrator_with_zero_section(5.0), primap::lead_lag_section(30.0, 40.0)};
+  d.gain = 3.0;
+  return PointingCompensator::from_continuous(d, primap::Discretization{2000.0, 30.0});
+}
+
+Matrix6 diag6(double a, double b, double c, double d, double e, double f) {
+  Vector6 v;
+  v << a, b, c, d, e, f;
+  return v.asDiagonal();
+}
+
+Matrix26 jm() { return CubicHexapod{}.jacobian().topRows<2>(); }
+
+TEST(PointingController, DacConversionByHand) {
+  const PointingController c(ControllerParameters{}, proportional(1.0), proportional(1.0));
+  // k N_fs / F_fs = 2e4 N/m * 32767 counts / 12.5 N.
+  EXPECT_DOUBLE_EQ(c.counts_per_metre(), 52427200.0);
+  PointingController ctl(ControllerParameters{}, proportional(1.0), proportional(1.0));
+  const ControlOutput& o = ctl.step({0.0, 0.0}, {100e-6, -50e-6});
+  ASSERT_EQ(o.status, Status::ok);
+  EXPECT_NEAR(o.error(0), 100e-6, 1e-18);
+  EXPECT_NEAR(o.error(1), -50e-6, 1e-18);
+  EXPECT_NEAR(o.mdof_command(0), 100e-6, 1e-18);
+  // Wa = I, W2 = 0: dl = Jm+ u, and for the centred cube Jm+ = Jl[:, 0:2] (J = D^-1 Jl^T).
+  const Matrix6 jl = CubicHexapod{}.inverse_jacobian();
+  const Vector6 dl = jl.leftCols<2>() * Vector2(100e-6, -50e-6);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_NEAR(o.strut_request(i), dl(i), 1e-16) << i;
+    EXPECT_EQ(o.strut_command(i), o.strut_request(i));
+    const double counts = dl(i) * 2e4 * 32767.0 / 12.5;
+    EXPECT_EQ(o.dac[i], static_cast<std::int16_t>(std::lround(counts))) << i;
+    // The word's force, f = 12.5 N * c / 32767, deflects the strut by f / k = dl (+- 1/2 count).
+    EXPECT_NEAR(12.5 * o.dac[i] / 32767.0 / 2e4, dl(i), 0.5 / 52427200.0 + 1e-15);
+  }
+  EXPECT_EQ(o.stroke_limited, 0);
+  EXPECT_EQ(o.dac_saturated, 0);
+  // A worked number: 1 um of strut 1 alone is 52.4272 -> 52 counts.
+  ControllerParameters p;
+  PointingController one(p, proportional(1.0), proportional(1.0));
+  ASSERT_EQ(one.set_joint_target(Vector6::Unit(0) * 1e-6), Status::ok);
+  const ControlOutput& o1 = one.step({0.0, 0.0}, {0.0, 0.0});
+  // u = 0, so dl = (I - Jm+ Jm) dld; check it maps to its own counts.
+  const Matrix26 Jm = jm();
+  const Eigen::Matrix<double, 6, 2> pinv = Jm.transpose() * (Jm * Jm.transpose()).inverse();
+  const Vector6 expected = (Matrix6::Identity() - pinv * Jm) * (Vector6::Unit(0) * 1e-6);
+  EXPECT_NEAR(o1.strut_request(0), expected(0), 1e-18);
+  EXPECT_EQ(o1.dac[0], std::lround(expected(0) * 52427200.0));
+}
+
+TEST(PointingController, SaturationFlagsAndClamps) {
+  // Large command: some struts beyond the DAC range (625 um) and some beyond the stroke (635 um).
+  PointingController ctl(ControllerParameters{}, proportional(1.0), proportional(1.0));
+  // Struts 2 and 5 at 630 um (DAC only), struts 3 and 6 at 675 um (DAC and stroke).
+  const Vector2 u(3.8e-3, 2.5e-3);
+  const ControlOutput& o = ctl.step({0.0, 0.0}, {u(0), u(1)});
+  const Vector6 dl = CubicHexapod{}.inverse_jacobian().leftCols<2>() * u;
+  EXPECT_EQ(o.status, Status::saturated);
+  int n_stroke = 0, n_dac = 0;
+  for (int i = 0; i < 6; ++i) {
+    const bool over_stroke = std::abs(dl(i)) > 0.000635;
+    const bool over_dac = std::abs(dl(i)) * 52427200.0 > 32767.5;
+    n_stroke += over_stroke;
+    n_dac += over_dac;
+    EXPECT_EQ(((o.stroke_limited >> i) & 1) != 0, over_stroke) << i;
+    EXPECT_EQ(((o.dac_saturated >> i) & 1) != 0, over_dac) << i;
+    EXPECT_NEAR(o.strut_command(i), std::max(-0.000635, std::min(0.000635, dl(i))), 1e-18);
+    if (over_dac) {
+      EXPECT_EQ(std::abs(o.dac[i]), 32767) << i;
+    }
+  }
+  EXPECT_GT(n_stroke, 0);
+  EXPECT_GT(n_dac, n_stroke);  // the DAC range is the smaller one
+
+  // With a stronger amplifier the stroke binds first: the word encodes exactly +/- stroke.
+  ControllerParameters p;
+  p.dac_full_scale_force_n = 20.0;
+  PointingController strong(p, proportional(1.0), proportional(1.0));
+  const ControlOutput& s = strong.step({0.0, 0.0}, {u(0), u(1)});
+  EXPECT_EQ(s.dac_saturated, 0);
+  EXPECT_NE(s.stroke_limited, 0);
+  for (int i = 0; i < 6; ++i) {
+    if ((s.stroke_limited >> i) & 1) {
+      EXPECT_EQ(std::abs(s.dac[i]), std::lround(0.000635 * 2e4 * 32767 / 20.0)) << i;
+    }
+  }
+
+  // Compensator limits are reported too.
+  PointingCompensator limited =
+      PointingCompensator::from_discrete({DiscreteSection{}}, 1.0, 2000.0, {-1e-4, 1e-4});
+  PointingController lim(ControllerParameters{}, limited, limited);
+  const ControlOutput& l = lim.step({0.0, 0.0}, {5e-4, 0.0});
+  EXPECT_TRUE(l.compensator_saturated);
+  EXPECT_EQ(l.status, Status::saturated);
+  EXPECT_DOUBLE_EQ(l.mdof_command(0), 1e-4);
+}
+
+TEST(PointingController, MdofDisplacementIsExactForAnyWeightsAndTargets) {
+  const Matrix26 Jm = jm();
+  Matrix6 nondiag = diag6(1.5, 1, 2, 0.7, 1.2, 3);
+  nondiag(0, 3) = 0.4;
+  nondiag(2, 5) = -0.3;
+  const Matrix6 weights[] = {Matrix6::Identity(), diag6(2, 1, 2, 1, 2, 1), diag6(1, 2, 1, 2, 1, 2),
+                             nondiag};
+  Vector4 dxs;
+  dxs << 20e-6, 5e-6, -8e-6, 3e-6;
+  Vector6 dld;
+  dld << 10e-6, -20e-6, 5e-6, 0, 15e-6, -7e-6;
+  for (const Matrix6& w1 : weights) {
+    for (int withw2 = 0; withw2 < 2; ++withw2) {
+      ControllerParameters p;
+      p.joint_weight = w1;
+      p.secondary_weight = withw2 ? Matrix4(Vector4(1, 3, 2, 0.5).asDiagonal()) : Matrix4::Zero();
+      PointingController ctl(p, proportional(0.8), proportional(-1.3));
+      ASSERT_EQ(ctl.set_secondary_target(dxs), Status::ok);
+      ASSERT_EQ(ctl.set_joint_target(dld), Status::ok);
+      const ControlOutput& o = ctl.step({30e-6, -10e-6}, {250e-6, 140e-6});
+      ASSERT_EQ(o.status, Status::ok);
+      const Vector2 achieved = Jm * o.strut_request;
+      EXPECT_NEAR(achieved(0), o.mdof_command(0), 1e-12 * o.mdof_command.norm());
+      EXPECT_NEAR(achieved(1), o.mdof_command(1), 1e-12 * o.mdof_command.norm());
+      EXPECT_NEAR(o.mdof_command(0), 0.8 * 220e-6, 1e-18);
+      EXPECT_NEAR(o.mdof_command(1), -1.3 * 150e-6, 1e-18);
+    }
+  }
+}
+
+TEST(PointingController, Theorem24MatchesWeightedMinimumNorm) {
+  const Matrix26 Jm = jm();
+  for (const Matrix6& w1 : {diag6(2, 1, 2, 1, 2, 1), diag6(1, 2, 1, 2, 1, 2)}) {
+    ControllerParameters p;
+    p.joint_weight = w1;
+    PointingController ctl(p, proportional(1.0), proportional(1.0));
+    const ControlOutput& o = ctl.step({0.0, 0.0}, {200e-6, -300e-6});
+    // theorems.md: with qd = 0, q = W^-1 Jm^T (Jm W^-1 Jm^T)^-1 vmd, W = W1^T W1.
+    const Matrix6 winv = (w1.transpose() * w1).inverse();
+    const Vector6 ref = winv * Jm.transpose() * (Jm * winv * Jm.transpose()).inverse() *
+                        Vector2(200e-6, -300e-6);
+    EXPECT_LT((o.strut_request - ref).norm(), 1e-12 * ref.norm());
+  }
+}
+
+TEST(PointingController, JointTargetFollowsClosedFormForIdentityWeight) {
+  // W1 = I, W2 = 0: q = Jm+ vmd + (I - Jm+ Jm) qd.
+  const Matrix26 Jm = jm();
+  const Eigen::Matrix<double, 6, 2> pinv = Jm.transpose() * (Jm * Jm.transpose()).inverse();
+  PointingController ctl(ControllerParameters{}, proportional(1.0), proportional(1.0));
+  Vector6 dld;
+  dld << 10e-6, -20e-6, 5e-6, 0, 15e-6, -7e-6;
+  ASSERT_EQ(ctl.set_joint_target(dld), Status::ok);
+  const ControlOutput& o = ctl.step({0.0, 0.0}, {50e-6, 60e-6});
+  const Vector6 ref = pinv * Vector2(50e-6, 60e-6) + (Matrix6::Identity() - pinv * Jm) * dld;
+  EXPECT_LT((o.strut_request - ref).norm(), 1e-12 * ref.norm());
+  Vector6 bad = dld;
+  bad(4) = kNaN;
+  EXPECT_EQ(ctl.set_joint_target(bad), Status::non_finite_input);
+  EXPECT_EQ(ctl.joint_target(), dld);
+  Vector4 bad4 = Vector4::Zero();
+  bad4(1) = kNaN;
+  EXPECT_EQ(ctl.set_secondary_target(bad4), Status::non_finite_input);
+  EXPECT_EQ(ctl.secondary_target(), Vector4::Zero());
+}
+
+TEST(PointingController, RunsTheCompensatorsOnTheErrors) {
+  PointingController ctl(ControllerParameters{}, dynamic(), dynamic());
+  PointingCompensator ra = dynamic(), rb = dynamic();
+  for (int k = 0; k < 200; ++k) {
+    const PointingCommand meas{1e-6 * std::sin(0.1 * k), -2e-6 * std::cos(0.07 * k)};
+    const PointingCommand cmd{5e-6, -3e-6};
+    const ControlOutput& o = ctl.step(meas, cmd);
+    EXPECT_DOUBLE_EQ(o.mdof_command(0), ra.step(cmd.alpha - meas.alpha)) << k;
+    EXPECT_DOUBLE_EQ(o.mdof_command(1), rb.step(cmd.beta - meas.beta)) << k;
+  }
+}
+
+TEST(PointingController, NonFiniteInputChangesNothing) {
+  PointingController a(ControllerParameters{}, dynamic(), dynamic());
+  PointingController b(ControllerParameters{}, dynamic(), dynamic());
+  for (int k = 0; k < 10; ++k) {
+    a.step({0.0, 0.0}, {10e-6, 5e-6});
+    b.step({0.0, 0.0}, {10e-6, 5e-6});
+  }
+  const DacCommand before = a.last().dac;
+  for (const PointingCommand& m : {PointingCommand{kNaN, 0.0}, PointingCommand{0.0, kNaN}}) {
+    const ControlOutput& o = a.step(m, {10e-6, 5e-6});
+    EXPECT_EQ(o.status, Status::non_finite_input);
+    EXPECT_EQ(o.dac, before);
+  }
+  EXPECT_EQ(a.step({0.0, 0.0}, {std::numeric_limits<double>::infinity(), 0.0}).status,
+            Status::non_finite_input);
+  // Continues exactly like the controller that never saw the bad samples.
+  for (int k = 0; k < 10; ++k) {
+    const ControlOutput oa = a.step({1e-6, 0.0}, {10e-6, 5e-6});
+    const ControlOutput& ob = b.step({1e-6, 0.0}, {10e-6, 5e-6});
+    EXPECT_EQ(oa.dac, ob.dac);
+    EXPECT_EQ(oa.mdof_command, ob.mdof_command);
+  }
+}
+
+TEST(PointingController, SetWeightsBetweenCyclesAndRejectsSingular) {
+  PointingController ctl(ControllerParameters{}, proportional(1.0), proportional(1.0));
+  const ControlOutput wa = ctl.step({0.0, 0.0}, {300e-6, 0.0});
+  ASSERT_EQ(ctl.set_weights(diag6(2, 1, 2, 1, 2, 1), Matrix4::Zero()), Status::ok);
+  const ControlOutput wb = ctl.step({0.0, 0.0}, {300e-6, 0.0});
+  // Heavier weight on struts 1, 3, 5: their share of the motion shrinks.
+  double odd_a = 0, odd_b = 0, even_a = 0, even_b = 0;
+  for (int i = 0; i < 6; i += 2) {
+    odd_a += wa.strut_request(i) * wa.strut_request(i);
+    odd_b += wb.strut_request(i) * wb.strut_request(i);
+    even_a += wa.strut_request(i + 1) * wa.strut_request(i + 1);
+    even_b += wb.strut_request(i + 1) * wb.strut_request(i + 1);
+  }
+  EXPECT_LT(odd_b, odd_a);
+  EXPECT_GT(even_b, even_a);
+  Matrix6 singular = Matrix6::Identity();
+  singular(3, 3) = 0.0;
+  EXPECT_EQ(ctl.set_weights(singular, Matrix4::Zero()), Status::singular_weight);
+  EXPECT_EQ(ctl.set_weights(Matrix6::Zero(), Matrix4::Zero()), Status::all_weights_zero);
+  EXPECT_EQ(ctl.mapping().joint_weight(), diag6(2, 1, 2, 1, 2, 1));  // kept
+  const ControlOutput again = ctl.step({0.0, 0.0}, {300e-6, 0.0});
+  EXPECT_EQ(again.strut_request, wb.strut_request);
+}
+
+TEST(PointingController, ResetAndSafeOutput) {
+  PointingController ctl(ControllerParameters{}, dynamic(), dynamic());
+  for (int k = 0; k < 50; ++k) ctl.step({0.0, 0.0}, {10e-6, -5e-6});
+  EXPECT_NE(ctl.last().dac, DacCommand{});
+  ctl.reset();
+  EXPECT_EQ(ctl.last().dac, DacCommand{});
+  PointingController fresh(ControllerParameters{}, dynamic(), dynamic());
+  for (int k = 0; k < 20; ++k) {
+    const ControlOutput a = ctl.step({1e-6, 2e-6}, {10e-6, -5e-6});
+    EXPECT_EQ(a.dac, fresh.step({1e-6, 2e-6}, {10e-6, -5e-6}).dac);
+  }
+  constexpr DacCommand safe = PointingController::safe_output();
+  for (std::int16_t w : safe) EXPECT_EQ(w, 0);
+}
+
+TEST(PointingController, ConstructionValidatesNamingTheParameter) {
+  const auto expect_throw = [](const ControllerParameters& p, const PointingCompensator& a,
+                               const PointingCompensator& b, const char* what) {
+    try {
+      PointingController c(p, a, b);
+      ADD_FAILURE() << "no exception for " << what;
+    } catch (const primap::invalid_argument& e) {
+      EXPECT_THAT(e.what(), HasSubstr(what));
+    }
+  };
+  const PointingCompensator g = proportional(1.0);
+  ControllerParameters p;
+  p.strut_stiffness_n_per_m = 0.0;
+  expect_throw(p, g, g, "strut_stiffness_n_per_m");
+  p = ControllerParameters{};
+  p.dac_full_scale_force_n = kNaN;
+  expect_throw(p, g, g, "dac_full_scale_force_n");
+  p = ControllerParameters{};
+  p.dac_full_scale_counts = 40000;
+  expect_throw(p, g, g, "dac_full_scale_counts");
+  p = ControllerParameters{};
+  p.stroke_m = -1.0;
+  expect_throw(p, g, g, "stroke_m");
+  expect_throw(ControllerParameters{}, PointingCompensator{}, g, "g_alpha");
+  expect_throw(ControllerParameters{}, g, PointingCompensator{}, "g_beta");
+  expect_throw(ControllerParameters{}, g,
+               PointingCompensator::from_discrete({DiscreteSection{}}, 1.0, 1000.0),
+               "same sample rate");
+  p = ControllerParameters{};
+  p.joint_weight(2, 2) = 0.0;  // singular W1 with W2 = 0
+  expect_throw(p, g, g, "W1");
+}
+
+TEST(PointingController, StepAndReconfigurationDoNotAllocate) {
+  PointingController ctl(ControllerParameters{}, dynamic(), dynamic());
+  const Matrix6 wb = diag6(2, 1, 2, 1, 2, 1), wc = diag6(1, 2, 1, 2, 1, 2);
+  const Matrix4 w2 = Vector4(1, 2, 3, 4).asDiagonal();
+  primap_test::AllocationCounter counter;
+  for (int k = 0; k < 500; ++k) {
+    ctl.step({1e-6 * k, -1e-6}, {2e-6, 3e-6});
+    if (k == 100) (void)ctl.set_weights(wb, Matrix4::Zero());
+    if (k == 200) (void)ctl.set_weights(wc, w2);
+    if (k == 300) (void)ctl.set_secondary_target(Vector4::Constant(1e-6));
+    if (k == 400) (void)ctl.set_joint_target(Vector6::Constant(1e-6));
+  }
+  ctl.reset();
+  EXPECT_EQ(counter.count(), 0);
+}
+
+}  // namespace
