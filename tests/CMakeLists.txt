@@ -22,6 +22,7 @@ primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::g
 primap_add_gtest(test_plant SOURCES test_plant.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_controller SOURCES test_controller.cpp LABELS unit LIBS GTest::gmock)
 # --- rt_loop infrastructure and daemon (issue 4) ---
+add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels unit, integration, vcan)
 add_subdirectory(vcan)  # real vcan bus in a qemu microVM (tools/microvm), ctest label vcan
 if(TARGET primap_bus)  # CAN protocol codec and bus transports (src/rt_loop)
   primap_add_gtest(test_can_protocol SOURCES test_can_protocol.cpp LABELS unit LIBS primap_bus)

@@ -1,0 +1,258 @@
+// Unit tests of the simulated amplifiers (tools/sim_amplifiers.hpp) against the protocol's
+// specification, docs/can-protocol.md section 5, and its example frames (section 4.5).
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "sim_amplifiers.hpp"
+
+namespace {
+
+using primap::AmplifierState;
+using primap::AmplifierStatus;
+using primap::CanFrame;
+using primap::DecodeStatus;
+using primap::StrutCommand;
+using primap::sim::AmplifierBank;
+using primap::sim::AmplifierBankParameters;
+
+constexpr std::int64_t kMs = 1000000;  // [ns]
+
+CanFrame fd_command(std::uint16_t seq, std::array<std::int16_t, 6> dac, std::uint8_t request = 0,
+                    bool enable = true, bool clear = false) {
+  StrutCommand c{};
+  c.sequence = seq;
+  c.flags = static_cast<std::uint8_t>((enable ? primap::kCommandEnable : 0) | (clear ? primap::kCommandClearFault : 0));
+  c.status_request = request;
+  c.dac = dac;
+  CanFrame f{};
+  EXPECT_EQ(primap::encode_command(c, f), primap::Status::ok);
+  return f;
+}
+
+std::vector<CanFrame> take(AmplifierBank& bank) {
+  std::vector<CanFrame> out(bank.outbox(), bank.outbox() + bank.outbox_size());
+  bank.clear_outbox();
+  return out;
+}
+
+std::vector<std::uint8_t> bytes(const CanFrame& f) { return {f.data.begin(), f.data.begin() + f.len}; }
+
+TEST(SimAmplifiers, FdCommandLatchesAllSixAndReportsTheDocumentedStatusBytes) {
+  AmplifierBank bank;
+  // 127 earlier status frames of amplifier 2 bring its heartbeat to 127, as in the example.
+  for (int i = 0; i < 127; ++i) {
+    bank.on_frame(fd_command(static_cast<std::uint16_t>(0x1234 - 127 + i), {0, 0, 5, 0, 0, 0}, 0x04), i * kMs / 2);
+    ASSERT_EQ(take(bank).size(), 1u);
+  }
+  EXPECT_EQ(bank.stats().outbox_overflows, 0u);
+  const std::array<std::int16_t, 6> dac{1000, -1000, -1234, -32767, 0, 256};
+  EXPECT_EQ(bank.on_frame(fd_command(0x1234, dac, 0x04), 64 * kMs), DecodeStatus::ok);
+  EXPECT_EQ(bank.drive_counts(), dac);
+  const auto out = take(bank);
+  ASSERT_EQ(out.size(), 1u);
+  // docs/can-protocol.md 4.5: "Status of amplifier 2, enabled, no fault, current -1234 counts,
+  // last sequence 0x1234, heartbeat 127: 182 [8] 11 00 2E FB 34 12 7F 22" (FD + BRS format here).
+  EXPECT_EQ(out[0].id, 0x182u);
+  EXPECT_EQ(out[0].flags, primap::kCanFlagFd | primap::kCanFlagBrs);
+  EXPECT_THAT(bytes(out[0]), testing::ElementsAre(0x11, 0x00, 0x2E, 0xFB, 0x34, 0x12, 0x7F, 0x22));
+  EXPECT_EQ(bank.stats().commands_applied, 128u);
+  EXPECT_EQ(bank.stats().sequence_gaps, 0u);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(bank.channel(i).state, AmplifierState::enabled);
+}
+
+TEST(SimAmplifiers, EveryRequestedAmplifierReportsItsOwnCurrent) {
+  AmplifierBank bank;
+  const std::array<std::int16_t, 6> dac{11, -22, 33, -44, 55, -66};
+  bank.on_frame(fd_command(9, dac, primap::kStatusRequestAll), 0);
+  const auto out = take(bank);
+  ASSERT_EQ(out.size(), 6u);
+  for (int i = 0; i < 6; ++i) {
+    AmplifierStatus s{};
+    ASSERT_EQ(primap::decode_status(out[static_cast<std::size_t>(i)], s), DecodeStatus::ok);
+    EXPECT_EQ(s.index, i);
+    EXPECT_EQ(s.measured_current, dac[static_cast<std::size_t>(i)]);
+    EXPECT_EQ(s.last_sequence, 9);
+    EXPECT_EQ(s.heartbeat, 0);
+  }
+  bank.on_frame(fd_command(10, dac, 0x01), kMs / 2);
+  const auto again = take(bank);
+  ASSERT_EQ(again.size(), 1u);
+  AmplifierStatus s{};
+  ASSERT_EQ(primap::decode_status(again[0], s), DecodeStatus::ok);
+  EXPECT_EQ(s.heartbeat, 1);  // +1 per status frame sent
+}
+
+TEST(SimAmplifiers, SafeCommandDrivesZeroAndDisables) {
+  AmplifierBank bank;
+  bank.on_frame(fd_command(1, {100, 200, 300, 400, 500, 600}), 0);
+  bank.on_frame(fd_command(2, {0, 0, 0, 0, 0, 0}, 0, false), kMs / 2);
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{}));
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(bank.channel(i).state, AmplifierState::disabled);
+  EXPECT_EQ(bank.stats().safe_commands, 1u);
+  EXPECT_EQ(bank.stats().enabled_commands, 1u);
+}
+
+TEST(SimAmplifiers, RejectedCommandKeepsTheLastOneAndRaisesTheWarning) {
+  AmplifierBank bank;
+  const std::array<std::int16_t, 6> dac{7, 8, 9, 10, 11, 12};
+  bank.on_frame(fd_command(1, dac), 0);
+  CanFrame bad = fd_command(2, {-7, -8, -9, -10, -11, -12});
+  bad.data[8] ^= 0x01;  // breaks the CRC
+  EXPECT_EQ(bank.on_frame(bad, kMs / 2), DecodeStatus::bad_checksum);
+  EXPECT_EQ(bank.drive_counts(), dac);
+  EXPECT_EQ(bank.last_command().sequence, 1);
+  EXPECT_EQ(bank.stats().commands_rejected, 1u);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(bank.channel(i).faults, primap::kWarningBadCommand);
+  bank.on_frame(fd_command(3, dac, 0x01), kMs);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(bank.channel(i).faults, 0);  // cleared by the next valid command
+  const auto out = take(bank);
+  ASSERT_EQ(out.size(), 1u);
+  AmplifierStatus s{};
+  ASSERT_EQ(primap::decode_status(out[0], s), DecodeStatus::ok);
+  EXPECT_EQ(s.state, AmplifierState::enabled);
+}
+
+TEST(SimAmplifiers, WatchdogTripsAfterTheTimeoutNotBefore) {
+  AmplifierBankParameters p;
+  p.watchdog_timeout_s = 0.005;
+  AmplifierBank bank(p);
+  EXPECT_FALSE(bank.poll_watchdog(1000 * kMs));  // disarmed until the first command
+  bank.on_frame(fd_command(1, {1, 2, 3, 4, 5, 6}), 10 * kMs);
+  EXPECT_FALSE(bank.poll_watchdog(10 * kMs + 5 * kMs));  // exactly the timeout: still fine
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{1, 2, 3, 4, 5, 6}));
+  EXPECT_TRUE(bank.poll_watchdog(10 * kMs + 5 * kMs + 1000));
+  EXPECT_FALSE(bank.poll_watchdog(20 * kMs));  // one trip, not one per poll
+  EXPECT_EQ(bank.stats().watchdog_trips, 1u);
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{}));
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(bank.channel(i).state, AmplifierState::faulted);
+    EXPECT_TRUE(bank.channel(i).faults & primap::kFaultCommandTimeout);
+  }
+  // 5.5: each amplifier sends an emergency at once, repeated 3 times (4.4).
+  const auto out = take(bank);
+  ASSERT_EQ(out.size(), 18u);
+  std::array<int, 6> per_source{};
+  for (std::size_t k = 0; k < out.size(); ++k) {
+    primap::EmergencyStop e{};
+    ASSERT_EQ(primap::decode_emergency(out[k], e), DecodeStatus::ok);
+    EXPECT_EQ(e.reason, primap::EmergencyReason::amplifier_fault);
+    EXPECT_TRUE(e.faults & primap::kFaultCommandTimeout);
+    EXPECT_EQ(e.repeat, k % 3);
+    EXPECT_EQ(e.sequence, 1);
+    const int src = static_cast<int>(e.source) - 1;
+    ASSERT_GE(src, 0);
+    ASSERT_LT(src, 6);
+    ++per_source[static_cast<std::size_t>(src)];
+  }
+  EXPECT_EQ(per_source, (std::array<int, 6>{3, 3, 3, 3, 3, 3}));
+}
+
+TEST(SimAmplifiers, FaultStaysLatchedUntilClearFaultThenEnableResumes) {
+  AmplifierBank bank;
+  bank.on_frame(fd_command(1, {1, 2, 3, 4, 5, 6}), 0);
+  ASSERT_TRUE(bank.poll_watchdog(50 * kMs));
+  take(bank);
+  bank.on_frame(fd_command(2, {9, 9, 9, 9, 9, 9}, 0x01), 51 * kMs);
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{}));  // faulted: not driven
+  EXPECT_EQ(bank.stats().commands_ignored_faulted, 1u);
+  auto out = take(bank);
+  ASSERT_EQ(out.size(), 1u);
+  AmplifierStatus s{};
+  ASSERT_EQ(primap::decode_status(out[0], s), DecodeStatus::ok);
+  EXPECT_EQ(s.state, AmplifierState::faulted);
+  EXPECT_EQ(s.measured_current, 0);
+  EXPECT_EQ(s.last_sequence, 1);  // the last command it applied
+  bank.on_frame(fd_command(3, {0, 0, 0, 0, 0, 0}, 0, false, true), 52 * kMs);  // CLEAR_FAULT
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(bank.channel(i).state, AmplifierState::disabled);
+    EXPECT_EQ(bank.channel(i).faults, 0);
+  }
+  EXPECT_EQ(bank.stats().fault_clears, 1u);
+  bank.on_frame(fd_command(4, {9, 8, 7, 6, 5, 4}), 53 * kMs);
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{9, 8, 7, 6, 5, 4}));
+}
+
+TEST(SimAmplifiers, SequenceGapsCountMissedCyclesAcrossTheWrap) {
+  AmplifierBank bank;
+  const std::uint16_t seqs[] = {65533, 65534, 65535, 0, 2, 2, 9};  // wrap ok, gap 1, repeat, gap 6
+  std::int64_t t = 0;
+  for (std::uint16_t s : seqs) bank.on_frame(fd_command(s, {0, 0, 0, 0, 0, 0}), t += kMs / 2);
+  EXPECT_EQ(bank.stats().sequence_gaps, 2u);
+  EXPECT_EQ(bank.stats().sequences_missed, 1u + 6u);
+  EXPECT_EQ(bank.stats().sequence_repeats, 1u);
+}
+
+TEST(SimAmplifiers, ClassicPairLatchesOnPartBAndRepliesInClassicFormat) {
+  AmplifierBank bank;
+  StrutCommand c{};
+  c.sequence = 0x1234;
+  c.flags = primap::kCommandEnable;
+  c.status_request = 0x04;
+  c.dac = {1000, -1000, 32767, -32767, 0, 256};
+  CanFrame a{}, b{};
+  ASSERT_EQ(primap::encode_command_classic(c, a, b), primap::Status::ok);
+  EXPECT_EQ(bank.on_frame(b, 0), DecodeStatus::unmatched_half);  // B alone: nothing
+  EXPECT_FALSE(bank.has_command());
+  EXPECT_EQ(bank.on_frame(a, 1000), DecodeStatus::ok);
+  EXPECT_FALSE(bank.has_command());  // A is only buffered
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{}));
+  EXPECT_EQ(bank.on_frame(b, 2000), DecodeStatus::ok);
+  EXPECT_EQ(bank.drive_counts(), c.dac);
+  EXPECT_TRUE(bank.last_command_classic());
+  const auto out = take(bank);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].flags, 0);  // classic
+  AmplifierStatus s{};
+  ASSERT_EQ(primap::decode_status(out[0], s), DecodeStatus::ok);
+  EXPECT_EQ(s.index, 2);
+  EXPECT_EQ(s.last_sequence, 0x34);  // the classic bus carries 8 bits
+  EXPECT_EQ(s.measured_current, 32767);
+}
+
+TEST(SimAmplifiers, EmergencyFromAnotherNodeStopsAllWithoutAnEmergencyStorm) {
+  AmplifierBank bank;
+  bank.on_frame(fd_command(1, {5, 5, 5, 5, 5, 5}), 0);
+  primap::EmergencyStop e{};
+  e.source = primap::EmergencySource::controller;
+  e.reason = primap::EmergencyReason::operator_request;
+  CanFrame f{};
+  ASSERT_EQ(primap::encode_emergency(e, f), primap::Status::ok);
+  EXPECT_EQ(bank.on_frame(f, kMs / 2), DecodeStatus::ok);
+  EXPECT_EQ(bank.drive_counts(), (std::array<std::int16_t, 6>{}));
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_EQ(bank.channel(i).state, AmplifierState::faulted);
+    EXPECT_EQ(bank.channel(i).faults, primap::kFaultEmergency);
+  }
+  EXPECT_EQ(bank.outbox_size(), 0u);
+  EXPECT_EQ(bank.stats().emergencies_received, 1u);
+}
+
+TEST(SimAmplifiers, StatusFramesOfOtherAmplifiersAreIgnored) {
+  AmplifierBank bank;
+  AmplifierStatus s{};
+  s.index = 3;
+  CanFrame f{};
+  ASSERT_EQ(primap::encode_status(s, f), primap::Status::ok);
+  EXPECT_EQ(bank.on_frame(f, 0), DecodeStatus::ok);
+  EXPECT_EQ(bank.stats().other_frames, 1u);
+  EXPECT_FALSE(bank.has_command());
+  EXPECT_EQ(bank.outbox_size(), 0u);
+}
+
+TEST(SimAmplifiers, BadParametersAreRejectedByName) {
+  AmplifierBankParameters p;
+  p.watchdog_timeout_s = 0.0;
+  EXPECT_THAT([&] { AmplifierBank b(p); }, testing::ThrowsMessage<primap::invalid_argument>(
+                                               testing::HasSubstr("watchdog_timeout_s")));
+  p = {};
+  p.emergency_repeats = 0;
+  EXPECT_THAT([&] { AmplifierBank b(p); }, testing::ThrowsMessage<primap::invalid_argument>(
+                                               testing::HasSubstr("emergency_repeats")));
+}
+
+}  // namespace
