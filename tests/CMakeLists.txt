@@ -39,4 +39,8 @@ primap_add_gtest(test_rt_buffers SOURCES test_rt_buffers.cpp LABELS unit LIBS Th
 if(TARGET primap_rt_messages)  # defined in src/rt_loop (PRIMAP_BUILD_RT_LOOP)
   primap_add_gtest(test_messages SOURCES test_messages.cpp LABELS unit LIBS primap_rt_messages)
 endif()
+if(TARGET primap_rt_daemon)  # primap-rt-loop's configuration and statistics (src/rt_loop)
+  primap_add_gtest(test_rt_config SOURCES test_rt_config.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+  primap_add_gtest(test_rt_stats SOURCES test_rt_stats.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+endif()
 # --- packaging ---

@@ -1,0 +1,112 @@
+#pragma once
+/// \file config.hpp
+/// Configuration of the real-time daemon `primap-rt-loop` (issue 4, sections 3 and 5b): command
+/// line flags plus an optional config file of `key = value` lines whose keys are the long flag
+/// names without the leading dashes (`rate = 2000`, `weights = Wb`, `allow-degraded = true`).
+///
+/// Precedence: built-in defaults < config file (`--config FILE`) < flags on the command line,
+/// whatever the position of `--config` among the flags.
+///
+/// Every problem is reported, before anything starts, as primap::invalid_argument whose message
+/// begins with where the value came from and names the key: `--rate = 'abc': ...` for a flag,
+/// `FILE:LINE: rate = 'abc': ...` for a config file line. The daemon prints it and exits 2.
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "can_protocol.hpp"
+#include "primap/status.hpp"
+
+namespace primap {
+namespace rt {
+
+/// Where the pointing command comes from.
+enum class CommandSource { spiral, hold, step, lcm };
+
+constexpr const char* to_string(CommandSource c) noexcept {
+  switch (c) {
+    case CommandSource::spiral: return "spiral";
+    case CommandSource::hold: return "hold";
+    case CommandSource::step: return "step";
+    case CommandSource::lcm: return "lcm";
+  }
+  return "unknown";
+}
+
+/// Everything the daemon needs to know, with the documented defaults (the values `--help`
+/// prints). Angles are given in [urad] on the command line and stored in [urad] here.
+struct DaemonConfig {
+  // --- buses (issue 4 section 5b) ---
+  std::string bus;                                   ///< `--bus socketcan:IFACE|udp:PORT` (required)
+  FrameFormat bus_format = FrameFormat::fd;          ///< `--bus-format fd|classic` (protocol 4.1 / 4.2)
+  std::string lcm_url = "udpm://239.255.76.67:7667?ttl=0";  ///< `--lcm-url`
+  std::string psd_channel = "PRIMAP_PSD";            ///< `--psd-channel`
+  std::string command_channel = "PRIMAP_COMMAND";    ///< `--command-channel`
+  std::string status_channel = "PRIMAP_STATUS";      ///< `--status-channel`
+
+  // --- real-time thread ---
+  double rate_hz = 2000.0;       ///< `--rate` [Hz] loop rate, 10..20000 (paper: 2 kHz)
+  int priority = 80;             ///< `--priority` SCHED_FIFO priority 1..99
+  int cpu = -1;                  ///< `--cpu` CPU to pin the RT thread to; -1: no affinity
+  bool allow_degraded = false;   ///< `--allow-degraded`: run without SCHED_FIFO / mlockall
+  double warmup_s = 0.5;         ///< `--warmup-s` [s] cycles before steady state (stats, alloc probe)
+
+  // --- control ---
+  std::array<double, 6> weights{1, 1, 1, 1, 1, 1};  ///< `--weights`: diagonal of W1, struts 1..6
+  std::string weights_name = "Wa";                   ///< "Wa", "Wb", "Wc" or "custom"
+  std::string compensator = "default";               ///< `--compensator` (see daemon_usage())
+  CommandSource command = CommandSource::spiral;     ///< `--command spiral|hold|step|lcm`
+  double spiral_amplitude_urad = 500.0;  ///< `--spiral-amplitude-urad` a [urad] (uw-fjh-model.md)
+  double spiral_turns = 2.0;             ///< `--spiral-turns` N
+  double spiral_duration_s = 16.0;       ///< `--spiral-duration-s` T [s]
+  double hold_alpha_urad = 0.0;          ///< `--hold-alpha-urad` [urad] hold point / step start
+  double hold_beta_urad = 0.0;           ///< `--hold-beta-urad` [urad]
+  double step_alpha_urad = 100.0;        ///< `--step-alpha-urad` [urad] step target
+  double step_beta_urad = 0.0;           ///< `--step-beta-urad` [urad]
+  double step_time_s = 1.0;              ///< `--step-time-s` [s] step instant after loop start
+  std::int64_t stale_after_us = 2000;    ///< `--stale-after-us` [us] oldest usable PSD sample
+
+  // --- amplifier bus traffic ---
+  int status_polls = 1;  ///< `--status-polls` status frames requested per cycle, 0..6 (protocol 6)
+  int safe_frames = 3;   ///< `--safe-frames` zero-current frames sent at shutdown, 1..100
+
+  // --- run and outputs ---
+  double duration_s = 0.0;       ///< `--duration` [s]; 0: until SIGINT/SIGTERM
+  std::string summary_json;      ///< `--summary-json FILE` ("" = none)
+  std::string log_file;          ///< `--log-file FILE` per-cycle telemetry CSV ("" = none)
+  int status_every = 1;          ///< `--status-every N`: publish telemetry every N-th cycle
+  bool selftest_rt_alloc = false;  ///< `--selftest-rt-alloc`: RT thread allocates once after
+                                   ///< warm-up, to show the allocation probe fires (tests only)
+
+  bool help = false;             ///< `--help` was given (nothing else is validated then)
+  std::string config_file;       ///< `--config FILE` that was read ("" = none)
+
+  /// [ns] loop period, round(1e9 / rate_hz).
+  std::int64_t period_ns() const noexcept;
+  /// Number of warm-up cycles, ceil(warmup_s * rate_hz).
+  std::int64_t warmup_cycles() const noexcept;
+};
+
+/// Compensator names accepted by `--compensator`.
+std::vector<std::string> compensator_names();
+
+/// Parses the arguments after argv[0]. Throws primap::invalid_argument (see the file comment).
+/// With `--help` anywhere, returns at once with help = true.
+DaemonConfig parse_daemon_config(const std::vector<std::string>& args);
+
+/// Convenience overload for main().
+DaemonConfig parse_daemon_config(int argc, const char* const* argv);
+
+/// The `--help` text: every key with its default and allowed values.
+std::string daemon_usage();
+
+/// Parses `--weights` text: "Wa", "Wb", "Wc" (paper Sec. 4: I, diag(2,1,2,1,2,1),
+/// diag(1,2,1,2,1,2)) or six comma-separated finite positive numbers. Throws
+/// primap::invalid_argument prefixed by `where` on anything else.
+std::array<double, 6> parse_weights(const std::string& text, const std::string& where,
+                                    std::string* name = nullptr);
+
+}  // namespace rt
+}  // namespace primap

@@ -1,0 +1,129 @@
+#pragma once
+/// \file summary.hpp
+/// What the daemon measured, and its exit summary as text (stdout) and as one JSON document
+/// (`--summary-json`, keys fixed by issue 4 section 5b).
+///
+/// LoopStats is filled by the real-time thread only (fixed-size: histograms and counters, no
+/// allocation per cycle); ReceiveStats by the LCM receive thread; AmplifierStats by the bus
+/// status reader. They are read, and the summary formatted, after those threads are joined.
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "can_protocol.hpp"
+#include "stats.hpp"
+
+namespace primap {
+namespace rt {
+
+/// Wake-up latency histogram: 1 us bins [ns units] up to 1000 us, then overflow (cyclictest -h).
+using WakeLatencyHistogram = Histogram<1000>;
+inline constexpr std::int64_t kWakeLatencyBinNs = 1000;
+/// Controller compute time histogram: 0.1 us bins [ns units] up to 200 us, then overflow.
+using ComputeTimeHistogram = Histogram<2000>;
+inline constexpr std::int64_t kComputeTimeBinNs = 100;
+
+/// Counters and distributions accumulated by the real-time thread.
+struct LoopStats {
+  WakeLatencyHistogram wake_latency_ns{kWakeLatencyBinNs};  ///< [ns] wake-up minus deadline, after warm-up
+  ComputeTimeHistogram compute_ns{kComputeTimeBinNs};       ///< [ns] wake-up to bus write done, after warm-up
+  std::int64_t cycles = 0;              ///< loop iterations (including warm-up and shutdown frames)
+  std::int64_t warmup_cycles = 0;       ///< of which warm-up
+  std::int64_t overruns = 0;            ///< deadlines missed and skipped (cyclictest semantics)
+  std::int64_t stale_samples = 0;       ///< cycles without a PSD sample younger than --stale-after-us
+  std::int64_t invalid_samples = 0;     ///< cycles whose PSD sample failed the real-time re-check
+  std::int64_t amplifier_fault_cycles = 0;  ///< cycles held safe because an amplifier reported a fault
+  std::int64_t controller_rejects = 0;  ///< cycles the controller rejected (non-finite / overflow)
+  std::int64_t safe_cycles = 0;         ///< cycles that sent the zero-current command
+  std::int64_t closed_loop_cycles = 0;  ///< cycles that sent controller output
+  std::int64_t resumes = 0;             ///< transitions safe -> closed loop (compensators reset)
+  std::int64_t saturated_cycles = 0;    ///< closed-loop cycles with a limited output
+  std::int64_t write_errors = 0;        ///< bus writes refused (EAGAIN/ENOBUFS or other), not retried
+  std::int64_t telemetry_drops = 0;     ///< telemetry records lost on a full SPSC ring
+  std::int64_t fresh_samples = 0;       ///< new PSD samples used in closed loop (tracking statistics)
+  std::int64_t shutdown_frames = 0;     ///< zero-current frames written at shutdown
+  std::uint16_t last_sequence = 0;      ///< sequence of the last command frame
+  RmsAccumulator alpha_error_rad;       ///< [rad] alpha_d - alpha over fresh closed-loop samples
+  RmsAccumulator beta_error_rad;        ///< [rad] beta_d - beta
+  std::array<RmsAccumulator, 6> strut_input_pct;  ///< [percent] 100 x DAC / 32767, closed-loop cycles
+  bool alloc_probe_armed = false;       ///< the allocation probe was armed after warm-up
+  std::uint64_t rt_allocations = 0;     ///< allocations by the RT thread after warm-up
+};
+
+/// Counters of the LCM receive thread (rejections by messages.hpp's MessageCheck).
+struct ReceiveStats {
+  static constexpr int kChecks = 8;  ///< number of MessageCheck values
+  std::int64_t psd_received = 0;
+  std::int64_t psd_accepted = 0;
+  std::int64_t psd_decode_errors = 0;
+  std::array<std::int64_t, kChecks> psd_rejected{};  ///< by MessageCheck value
+  std::int64_t command_received = 0;
+  std::int64_t command_accepted = 0;
+  std::int64_t command_decode_errors = 0;
+  std::array<std::int64_t, kChecks> command_rejected{};
+  std::int64_t psd_rejected_total() const noexcept;
+  std::int64_t command_rejected_total() const noexcept;
+};
+
+/// What the bus status reader saw from the amplifiers (docs/can-protocol.md 4.3, 4.4).
+struct AmplifierStats {
+  std::int64_t status_frames = 0;
+  std::int64_t emergency_frames = 0;
+  std::int64_t rejected_frames = 0;   ///< protocol frames failing decode
+  std::int64_t other_frames = 0;      ///< command frames of other controllers, unknown ids
+  std::array<std::int64_t, kAmplifierCount> status_per_amplifier{};
+  std::array<std::uint8_t, kAmplifierCount> faults_seen{};  ///< OR of fault bits ever reported
+  std::array<bool, kAmplifierCount> have_status{};
+  std::array<AmplifierStatus, kAmplifierCount> last{};      ///< last status of each amplifier
+};
+
+/// Everything the exit summary prints.
+struct RunSummary {
+  // configuration echo
+  std::string bus;
+  std::string bus_format;
+  std::string command;
+  std::string weights_name;
+  std::array<double, 6> weights{};
+  std::string compensator;
+  double rate_hz = 0.0;
+  int priority = 0;
+  int cpu = -1;
+  std::int64_t stale_after_us = 0;
+  // environment
+  bool memory_locked = false;
+  bool sched_fifo = false;
+  bool cpu_pinned = false;
+  std::vector<std::string> degraded_reasons;  ///< empty: not degraded
+  long rt_tid = 0;
+  double run_time_s = 0.0;
+  bool alloc_probe_installed = false;
+  // measurements
+  const LoopStats* loop = nullptr;
+  const ReceiveStats* receive = nullptr;
+  const AmplifierStats* amplifiers = nullptr;
+  std::uint64_t bus_tx_frames = 0;
+  std::uint64_t bus_tx_would_block = 0;
+  std::uint64_t bus_tx_errors = 0;
+  std::int64_t telemetry_published = 0;
+  std::int64_t telemetry_logged = 0;
+};
+
+/// Human-readable summary (counters, latency min/avg/max/p99, a cyclictest-style histogram of
+/// the non-empty bins, compute-time percentiles, tracking RMS, strut inputs).
+/// Precondition: loop, receive and amplifiers are set.
+std::string format_summary_text(const RunSummary& s);
+
+/// One JSON document with at least the keys of issue 4 section 5b: cycles, overruns,
+/// stale_samples, write_errors, wake_latency_us {min, avg, max, p99}, compute_time_us
+/// {p50, p99, max}, alpha_rms_urad, beta_rms_urad, strut_input_rms_pct [6]; plus the
+/// histogram, the other counters and the environment. Precondition as format_summary_text.
+std::string format_summary_json(const RunSummary& s);
+
+/// Escapes `text` as the contents of a JSON string (quotes, backslash, control characters).
+std::string json_escape(const std::string& text);
+
+}  // namespace rt
+}  // namespace primap

@@ -1,0 +1,241 @@
+// Statistics of the daemon (src/rt_loop/stats.hpp, rt_thread.hpp next_deadline, summary.hpp):
+// histogram percentiles against a sorted-array nearest-rank reference, exact moments, RMS against
+// a direct computation, cyclictest's overrun arithmetic against a step-by-step loop, and the JSON
+// summary's contract keys.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "rt_thread.hpp"
+#include "stats.hpp"
+#include "summary.hpp"
+
+namespace {
+
+using primap::rt::Histogram;
+using primap::rt::RmsAccumulator;
+using testing::HasSubstr;
+
+/// Nearest-rank percentile of the sorted samples: x_k, k = max(1, ceil(p/100 n)).
+std::int64_t reference_percentile(std::vector<std::int64_t> v, double p) {
+  std::sort(v.begin(), v.end());
+  const double n = static_cast<double>(v.size());
+  std::size_t k = static_cast<std::size_t>(std::ceil(p / 100.0 * n));
+  k = std::clamp<std::size_t>(k, 1, v.size());
+  return v[k - 1];
+}
+
+template <std::size_t Bins>
+void check_against_reference(const std::vector<std::int64_t>& samples, std::int64_t width) {
+  Histogram<Bins> h(width);
+  for (std::int64_t s : samples) h.add(s);
+  ASSERT_EQ(h.count(), samples.size());
+  EXPECT_EQ(h.min(), *std::min_element(samples.begin(), samples.end()));
+  EXPECT_EQ(h.max(), *std::max_element(samples.begin(), samples.end()));
+  long double sum = 0;
+  for (std::int64_t s : samples) sum += s;
+  EXPECT_NEAR(h.mean(), static_cast<double>(sum / samples.size()), 1e-9 * std::fabs(h.mean()) + 1e-9);
+  const std::int64_t top = static_cast<std::int64_t>(Bins) * width;
+  for (double p : {0.0, 0.1, 1.0, 10.0, 25.0, 50.0, 75.0, 90.0, 99.0, 99.9, 99.99, 100.0}) {
+    const std::int64_t ref = reference_percentile(samples, p);
+    const std::int64_t got = h.percentile(p);
+    if (ref >= 0 && ref < top) {
+      // The bin holding x_k gives an upper bound less than one bin width above it.
+      EXPECT_LE(ref, got) << "p = " << p;
+      EXPECT_LE(got, ref + width - 1) << "p = " << p;
+    } else if (ref >= top) {
+      EXPECT_EQ(got, h.max()) << "p = " << p;
+      EXPECT_LE(ref, got) << "p = " << p;
+    } else {
+      EXPECT_LE(ref, got) << "p = " << p;  // negative samples live in bin 0
+    }
+  }
+  EXPECT_EQ(h.percentile(100.0), h.max());
+  std::uint64_t total = h.overflow();
+  for (std::size_t i = 0; i < Bins; ++i) total += h.bin(i);
+  EXPECT_EQ(total, samples.size());
+}
+
+TEST(Histogram, PercentilesMatchSortedArrayWithinOneBin) {
+  std::mt19937_64 rng(12345);
+  // Exponential-ish latencies in ns, mostly inside 1000 us, some overflow.
+  std::exponential_distribution<double> expo(1.0 / 8000.0);
+  std::vector<std::int64_t> lat;
+  for (int i = 0; i < 50000; ++i) lat.push_back(static_cast<std::int64_t>(expo(rng)));
+  for (int i = 0; i < 30; ++i) lat.push_back(2000000 + i * 1000);  // 2 ms outliers: overflow
+  check_against_reference<1000>(lat, 1000);
+
+  // Uniform integers over a range that straddles the top, small bins.
+  std::uniform_int_distribution<std::int64_t> uni(0, 2500);
+  std::vector<std::int64_t> u;
+  for (int i = 0; i < 10007; ++i) u.push_back(uni(rng));
+  check_against_reference<2000>(u, 1);  // width 1: exact below 2000
+  check_against_reference<20>(u, 100);
+}
+
+TEST(Histogram, ExactWhenBinWidthIsOne) {
+  Histogram<100> h(1);
+  std::vector<std::int64_t> v = {5, 3, 3, 9, 0, 42, 7, 7, 7, 1};
+  for (auto x : v) h.add(x);
+  for (double p = 1.0; p <= 100.0; p += 1.0) EXPECT_EQ(h.percentile(p), reference_percentile(v, p)) << p;
+}
+
+TEST(Histogram, SmallCasesByHand) {
+  Histogram<10> h(10);
+  EXPECT_EQ(h.count(), 0u);
+  EXPECT_EQ(h.percentile(50), 0);
+  EXPECT_EQ(h.mean(), 0.0);
+  h.add(15);  // bin 1
+  EXPECT_EQ(h.percentile(50), 15);  // clamped to max
+  h.add(31);  // bin 3
+  h.add(-4);  // bin 0, exact min
+  EXPECT_EQ(h.min(), -4);
+  EXPECT_EQ(h.max(), 31);
+  EXPECT_EQ(h.sum(), 42);
+  EXPECT_DOUBLE_EQ(h.mean(), 14.0);
+  EXPECT_EQ(h.bin(0), 1u);
+  EXPECT_EQ(h.bin(1), 1u);
+  EXPECT_EQ(h.bin(3), 1u);
+  EXPECT_EQ(h.bin(99), 0u);
+  // ranks: p=33.3 -> k=1 (bin 0 -> upper 9), p=50 -> k=2 (bin 1 -> 19), p=100 -> max 31
+  EXPECT_EQ(h.percentile(33.3), 9);
+  EXPECT_EQ(h.percentile(50), 19);
+  EXPECT_EQ(h.percentile(100), 31);
+  EXPECT_EQ(h.percentile(std::nan("")), 31);
+  h.add(1000);  // overflow
+  EXPECT_EQ(h.overflow(), 1u);
+  EXPECT_EQ(h.percentile(100), 1000);
+  h.reset();
+  EXPECT_EQ(h.count(), 0u);
+  EXPECT_EQ(h.overflow(), 0u);
+  EXPECT_EQ(h.bin(1), 0u);
+}
+
+TEST(Histogram, RejectsBadBinWidth) {
+  EXPECT_THROW(Histogram<10>(0), primap::invalid_argument);
+  EXPECT_THROW(Histogram<10>(-5), primap::invalid_argument);
+  try {
+    Histogram<4> h(INT64_MAX / 2);
+    FAIL();
+  } catch (const primap::invalid_argument& e) {
+    EXPECT_THAT(e.what(), HasSubstr("bin_width = "));
+    EXPECT_THAT(e.what(), HasSubstr("INT64_MAX / 4"));
+  }
+}
+
+TEST(RmsAccumulator, MatchesDirectComputation) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g(0.3, 2.0);
+  RmsAccumulator a;
+  std::vector<double> v;
+  for (int i = 0; i < 1000; ++i) {
+    v.push_back(g(rng));
+    a.add(v.back());
+  }
+  double ss = 0.0, peak = 0.0;
+  for (double x : v) {
+    ss += x * x;
+    peak = std::max(peak, std::fabs(x));
+  }
+  EXPECT_NEAR(a.rms(), std::sqrt(ss / 1000.0), 1e-12);
+  EXPECT_EQ(a.peak(), peak);
+  EXPECT_EQ(a.count(), 1000u);
+  a.add(std::nan(""));
+  a.add(INFINITY);
+  EXPECT_EQ(a.rejected(), 2u);
+  EXPECT_EQ(a.count(), 1000u);
+  EXPECT_NEAR(a.rms(), std::sqrt(ss / 1000.0), 1e-12);
+  a.reset();
+  EXPECT_EQ(a.rms(), 0.0);
+  // Constant signal: RMS = |c|.
+  for (int i = 0; i < 10; ++i) a.add(-3.0);
+  EXPECT_DOUBLE_EQ(a.rms(), 3.0);
+}
+
+TEST(NextDeadline, MatchesCyclictestLoop) {
+  // Reference: cyclictest's "next += interval; while (now >= next) { next += interval; ++missed; }".
+  const std::int64_t period = 500000;
+  std::mt19937_64 rng(99);
+  std::uniform_int_distribution<std::int64_t> late(-period, 10 * period);
+  for (int i = 0; i < 10000; ++i) {
+    const std::int64_t deadline = 1000000000 + i * 7;
+    const std::int64_t now = deadline + late(rng);
+    std::int64_t ref_next = deadline + period;
+    std::int64_t ref_missed = 0;
+    while (now >= ref_next) {
+      ref_next += period;
+      ++ref_missed;
+    }
+    std::int64_t missed = -1;
+    EXPECT_EQ(primap::rt::next_deadline(deadline, period, now, missed), ref_next);
+    EXPECT_EQ(missed, ref_missed);
+  }
+  std::int64_t m = 0;
+  EXPECT_EQ(primap::rt::next_deadline(0, 10, 10, m), 20);  // ending exactly at the deadline misses it
+  EXPECT_EQ(m, 1);
+}
+
+TEST(Summary, JsonCarriesTheContractKeys) {
+  primap::rt::LoopStats loop;
+  primap::rt::ReceiveStats rx;
+  primap::rt::AmplifierStats amp;
+  loop.cycles = 4321;
+  loop.overruns = 2;
+  loop.stale_samples = 17;
+  loop.invalid_samples = 1;
+  loop.write_errors = 3;
+  for (std::int64_t v : {12000, 15000, 9000, 30000}) loop.wake_latency_ns.add(v);  // ns
+  for (std::int64_t v : {2500, 2600, 4000}) loop.compute_ns.add(v);
+  loop.alpha_error_rad.add(2e-6);
+  loop.alpha_error_rad.add(-2e-6);
+  loop.beta_error_rad.add(3e-6);
+  loop.strut_input_pct[0].add(10.0);
+  loop.strut_input_pct[5].add(-4.0);
+  rx.psd_rejected[1] = 5;  // non_finite
+  rx.psd_decode_errors = 1;
+  primap::rt::RunSummary s;
+  s.loop = &loop;
+  s.receive = &rx;
+  s.amplifiers = &amp;
+  s.bus = "udp:4\"7";
+  s.weights_name = "Wb";
+  s.degraded_reasons = {"mlockall failed"};
+  const std::string j = primap::rt::format_summary_json(s);
+  EXPECT_THAT(j, HasSubstr("\"cycles\": 4321"));
+  EXPECT_THAT(j, HasSubstr("\"overruns\": 2"));
+  EXPECT_THAT(j, HasSubstr("\"stale_samples\": 17"));
+  EXPECT_THAT(j, HasSubstr("\"invalid_samples\": 7"));  // 1 RT + 5 rejected + 1 undecodable
+  EXPECT_THAT(j, HasSubstr("\"write_errors\": 3"));
+  EXPECT_THAT(j, HasSubstr("\"min\": 9.000"));
+  EXPECT_THAT(j, HasSubstr("\"avg\": 16.500"));
+  EXPECT_THAT(j, HasSubstr("\"max\": 30.000"));
+  EXPECT_THAT(j, HasSubstr("\"p99\": 30.000"));
+  EXPECT_THAT(j, HasSubstr("\"p50\": 2.699"));  // rank 2 = 2600 ns, bin [2.6, 2.7) us -> bound 2.699
+  EXPECT_THAT(j, HasSubstr("\"max\": 4.000"));
+  EXPECT_THAT(j, HasSubstr("\"alpha_rms_urad\": 2.0000"));
+  EXPECT_THAT(j, HasSubstr("\"beta_rms_urad\": 3.0000"));
+  EXPECT_THAT(j, HasSubstr("\"strut_input_rms_pct\": [10.0000, 0.0000, 0.0000, 0.0000, 0.0000, 4.0000]"));
+  EXPECT_THAT(j, HasSubstr("\"bins\": [[9, 1], [12, 1], [15, 1], [30, 1]]"));
+  EXPECT_THAT(j, HasSubstr("\"bus\": \"udp:4\\\"7\""));
+  EXPECT_THAT(j, HasSubstr("\"degraded\": true"));
+  EXPECT_THAT(j, HasSubstr("\"rt_allocations_after_warmup\": -1"));  // probe never armed
+  EXPECT_EQ(j.front(), '{');
+  EXPECT_EQ(j.substr(j.size() - 2), "}\n");
+  const std::string t = primap::rt::format_summary_text(s);
+  EXPECT_THAT(t, HasSubstr("cycles:           4321"));
+  EXPECT_THAT(t, HasSubstr("DEGRADED: [mlockall failed]"));
+  EXPECT_THAT(t, HasSubstr("000009 000001"));
+}
+
+TEST(Summary, JsonEscape) {
+  EXPECT_EQ(primap::rt::json_escape("a\"b\\c\nd\te\x01"), "a\\\"b\\\\c\\nd\\te\\u0001");
+  EXPECT_EQ(primap::rt::json_escape("plain"), "plain");
+}
+
+}  // namespace
