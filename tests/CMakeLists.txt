@@ -21,6 +21,7 @@ primap_add_gtest(test_compensator SOURCES test_compensator.cpp LABELS unit LIBS 
 primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_plant SOURCES test_plant.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_controller SOURCES test_controller.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_loop_design SOURCES test_loop_design.cpp LABELS unit LIBS GTest::gmock)
 # --- rt_loop infrastructure and daemon (issue 4) ---
 add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels unit, integration, vcan)
 add_subdirectory(vcan)  # real vcan bus in a qemu microVM (tools/microvm), ctest label vcan

@@ -1,0 +1,393 @@
+#pragma once
+/// \file design.hpp
+/// The default pointing-loop design for the simulated rig (issue 3, section 3) and the
+/// open/closed-loop analysis used to check it.
+///
+/// ## The loop (paper, Figure 3; uw-fjh-model.md)
+/// Per axis (alpha shown; beta alike) the discrete loop at the loop rate fs is
+///     L(z) = G_alpha(z) z^-d P(z),
+///     P(z) = C_alpha (z I - Phi)^-1 Gamma k Gm e_alpha,
+/// with Phi, Gamma the plant's exact ZOH discretisation (sim/plant.hpp), k the strut stiffness
+/// (the controller's DAC conversion makes strut force = k x commanded displacement), Gm the
+/// mapping's MDOF gain (Theorem 2.4 with the weighting in use), C_alpha = [row 0 of J, 0] the
+/// alpha output, and z^-d the computation delay (d = 1). P has unity DC gain: a static command
+/// of d alpha_d tilts the payload by d alpha_d.
+///
+/// For the cubic FJH the task-space mass (Mx + ms Jl^T Jl), damping and stiffness are diagonal,
+/// and Jl^T k Gm has alpha row k (L^2/2) e_alpha^T for every Gm with Jm Gm = I, so P(z) is the
+/// same for every weighting and the alpha and beta loops do not interact: the SISO design is
+/// exact and unchanged across Wa, Wb, Wc (as the paper keeps it).
+///
+/// ## The default design (PointingLoopDesign)
+/// P is the 15.9 Hz tilt mode (5 % damping): flat below, a -180 degree "mass line" above. The
+/// compensator is the model page's "double integrator with a lead and a roll-off":
+///     G(s) = K ((s + w_i)/s)^2  (s/w_z + 1)/(s/w_p + 1)  w_r^2/(s^2 + 2 zeta_r w_r s + w_r^2)
+///   - ((s + w_i)/s)^2, w_i = 2 pi 2 Hz: a double integrator (type-2 loop: the spiral, whose
+///     curvature acts like a slowly varying acceleration, is followed with a small error) whose
+///     zeros give the phase back well below the crossover;
+///   - a 60 degree lead centred at 40 Hz (w_z = 2 pi 10.7 Hz, w_p = 2 pi 149 Hz): above the
+///     tilt mode the plant and the double integrator both sit near -180 degrees, so the lead
+///     makes the phase margin;
+///   - a second-order roll-off at 500 Hz (zeta 0.5) to stop the lead's high-frequency gain
+///     amplifying PSD noise into the coils;
+///   - K sets |L| = 1 at 30 Hz, computed from the discrete plant response (with the delay).
+/// Discretised by Tustin prewarped at the crossover (so G(e^{j w_c T}) = G(j w_c) exactly).
+/// Resulting figures for the default plant (test_loop_design prints them): crossover 30.0 Hz,
+/// phase margin 44.0 deg, gain margin 16.6 dB at 116 Hz, no lower gain margin (the phase stays
+/// above -180 degrees between DC and the crossover); closed-loop spectral radius 0.99904, which
+/// is the open-loop translation modes (9.9 Hz, 3 % damping): the SDOF are not controlled.
+///
+/// Everything here runs at configuration time and may allocate; nothing is per-cycle.
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "primap/compensator.hpp"
+#include "primap/controller.hpp"
+#include "primap/sim/plant.hpp"
+#include "primap/status.hpp"
+
+namespace primap {
+
+/// Parameters of the default G_alpha / G_beta (see the file comment). Frequencies [Hz].
+struct PointingLoopDesign {
+  double crossover_hz = 30.0;        ///< |L| = 1 here; in (0, fs/2)
+  double integrator_zero_hz = 2.0;   ///< zeros of the double integrator; in (0, crossover_hz)
+  double lead_phase_deg = 60.0;      ///< peak lead phase [deg]; in [0, 90)
+  double lead_centre_hz = 40.0;      ///< frequency of the peak lead; in (0, fs/2)
+  double rolloff_hz = 500.0;         ///< second-order roll-off; in (crossover_hz, fs/2)
+  double rolloff_damping = 0.5;      ///< its damping ratio; > 0
+};
+
+/// Both compensators and the controller configuration of a designed loop.
+struct PointingLoop {
+  PointingCompensator g_alpha;
+  PointingCompensator g_beta;
+  ControllerParameters controller;
+  PointingLoopDesign design;
+};
+
+/// Stability margins of a SISO loop L(f), from its frequency response on the unit circle.
+struct LoopMargins {
+  /// Lowest frequency with |L| = 1 [Hz] (NaN if |L| never crosses 1).
+  double crossover_hz = std::numeric_limits<double>::quiet_NaN();
+  /// min over all gain crossovers of 180 + arg L, arg in (-180, 180] [deg].
+  double phase_margin_deg = std::numeric_limits<double>::quiet_NaN();
+  /// Factor (in dB) by which the loop gain can grow before a phase crossover (L on the negative
+  /// real axis) with |L| < 1 reaches -1; +inf if there is none.
+  double gain_margin_db = std::numeric_limits<double>::infinity();
+  /// Where that phase crossover is [Hz] (NaN if none).
+  double phase_crossover_hz = std::numeric_limits<double>::quiet_NaN();
+  /// Factor (in dB) by which the gain can shrink before a phase crossover with |L| > 1 reaches
+  /// -1 (conditional stability); +inf if there is none.
+  double lower_gain_margin_db = std::numeric_limits<double>::infinity();
+  int gain_crossovers = 0;  ///< number of frequencies with |L| = 1
+};
+
+/// Analysis of a designed loop on a plant.
+struct PointingLoopAnalysis {
+  LoopMargins alpha;                  ///< alpha loop, beta loop open
+  LoopMargins beta;                   ///< beta loop, alpha loop open
+  double spectral_radius = 0.0;       ///< max |pole| of the closed loop (both axes closed) [-]
+  std::vector<std::complex<double>> closed_loop_poles;
+};
+
+/// A discrete state-space model x' = A x + B u, y = C x + D u (dynamic sizes).
+struct DiscreteStateSpace {
+  Eigen::MatrixXd a, b, c, d;
+};
+
+namespace detail {
+namespace design {
+
+inline std::string fmt(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return buf;
+}
+
+[[noreturn]] inline void fail(const std::string& what) {
+  throw invalid_argument("PointingLoopDesign: " + what);
+}
+
+/// Bisection for a sign change of g on [lo, hi] (g(lo), g(hi) of opposite sign).
+template <typename G>
+double bisect(G&& g, double lo, double hi) {
+  double glo = g(lo);
+  for (int i = 0; i < 60; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    const double gm = g(mid);
+    if ((gm < 0.0) == (glo < 0.0)) {
+      lo = mid;
+      glo = gm;
+    } else {
+      hi = mid;
+    }
+  }
+  return 0.5 * (lo + hi);
+}
+
+}  // namespace design
+}  // namespace detail
+
+/// Controller parameters matching a plant: its J, stroke, stiffness and DAC chain (so the
+/// conversion gives strut force = k x commanded displacement), weights Wa = I, W2 = 0.
+inline ControllerParameters controller_parameters_for(const PlantParameters& p) {
+  ControllerParameters c;
+  c.jacobian = CubicHexapod(p.geometry).jacobian();
+  c.strut_stiffness_n_per_m = p.strut_stiffness_n_per_m;
+  c.dac_full_scale_force_n = p.full_scale_force_n();
+  c.dac_full_scale_counts = p.dac_full_scale_counts;
+  c.stroke_m = p.geometry.stroke;
+  return c;
+}
+
+/// Discrete response at f_hz [Hz] of the plant from the commanded MDOF displacement `in`
+/// (0 = alpha, 1 = beta) [rad] to the true angle `out` (0 = alpha, 1 = beta) [rad]: the ZOH
+/// plant, the ideal DAC conversion (force = k dl), the mapping gain `gm` (6 x 2, e.g.
+/// PointingMapping::major_gain()) and the computation delay z^-d (file comment).
+/// Throws primap::invalid_argument for in/out outside {0, 1}.
+inline std::complex<double> mdof_plant_response(const HexapodPlant& plant,
+                                                const Eigen::Matrix<double, 6, 2>& gm, int out,
+                                                int in, double f_hz) {
+  if (out < 0 || out > 1 || in < 0 || in > 1) {
+    throw invalid_argument("mdof_plant_response: out and in must be 0 (alpha) or 1 (beta), got " +
+                           std::to_string(out) + " and " + std::to_string(in));
+  }
+  using C = std::complex<double>;
+  const double w = 2.0 * 3.14159265358979323846 * f_hz * plant.sample_time_s();
+  const C z = std::polar(1.0, w);
+  const Eigen::Matrix<C, 12, 12> m =
+      z * Eigen::Matrix<C, 12, 12>::Identity() - plant.discrete_state_matrix().cast<C>();
+  const Eigen::Matrix<double, 12, 1> b =
+      plant.discrete_input_matrix() * (plant.parameters().strut_stiffness_n_per_m * gm.col(in));
+  const Eigen::Matrix<C, 12, 1> x = Eigen::PartialPivLU<Eigen::Matrix<C, 12, 12>>(m).solve(b.cast<C>());
+  C y(0.0, 0.0);
+  for (int i = 0; i < 6; ++i) y += plant.jacobian()(out, i) * x(i);
+  return y * std::pow(z, -plant.parameters().computation_delay_samples);
+}
+
+/// The continuous G(s) of `d` with gain K = 1 (file comment). Throws primap::invalid_argument
+/// naming the design parameter that is out of range for the sample rate fs [Hz].
+inline ContinuousDesign pointing_compensator_shape(const PointingLoopDesign& d, double fs) {
+  namespace dd = detail::design;
+  const double nyq = 0.5 * fs;
+  if (!(std::isfinite(d.crossover_hz) && d.crossover_hz > 0.0 && d.crossover_hz < nyq)) {
+    dd::fail("crossover_hz must be in (0, fs/2 = " + dd::fmt(nyq) + ") Hz, got " + dd::fmt(d.crossover_hz));
+  }
+  if (!(std::isfinite(d.integrator_zero_hz) && d.integrator_zero_hz > 0.0 &&
+        d.integrator_zero_hz < d.crossover_hz)) {
+    dd::fail("integrator_zero_hz must be in (0, crossover_hz = " + dd::fmt(d.crossover_hz) +
+             ") Hz, got " + dd::fmt(d.integrator_zero_hz));
+  }
+  if (!(std::isfinite(d.lead_phase_deg) && d.lead_phase_deg >= 0.0 && d.lead_phase_deg < 90.0)) {
+    dd::fail("lead_phase_deg must be in [0, 90) deg, got " + dd::fmt(d.lead_phase_deg));
+  }
+  if (!(std::isfinite(d.lead_centre_hz) && d.lead_centre_hz > 0.0 && d.lead_centre_hz < nyq)) {
+    dd::fail("lead_centre_hz must be in (0, fs/2 = " + dd::fmt(nyq) + ") Hz, got " +
+             dd::fmt(d.lead_centre_hz));
+  }
+  if (!(std::isfinite(d.rolloff_hz) && d.rolloff_hz > d.crossover_hz && d.rolloff_hz < nyq)) {
+    dd::fail("rolloff_hz must be in (crossover_hz = " + dd::fmt(d.crossover_hz) + ", fs/2 = " +
+             dd::fmt(nyq) + ") Hz, got " + dd::fmt(d.rolloff_hz));
+  }
+  if (!(std::isfinite(d.rolloff_damping) && d.rolloff_damping > 0.0)) {
+    dd::fail("rolloff_damping must be finite and > 0, got " + dd::fmt(d.rolloff_damping));
+  }
+  const double wi = 2.0 * detail::compensator::pi * d.integrator_zero_hz;
+  ContinuousDesign g;
+  g.sections.push_back({1.0, 2.0 * wi, wi * wi, 1.0, 0.0, 0.0});  // ((s + w_i)/s)^2
+  if (d.lead_phase_deg > 0.0) g.sections.push_back(lead_lag_section(d.lead_centre_hz, d.lead_phase_deg));
+  g.sections.push_back(second_order_low_pass_section(d.rolloff_hz, d.rolloff_damping));
+  g.gain = 1.0;
+  return g;
+}
+
+/// Designs G_alpha and G_beta for `plant` (file comment) with the Wa mapping and returns them
+/// with the matching controller parameters. Output limits (anti-windup): per axis, the pure tilt
+/// that takes the most loaded strut to the DAC's full-scale displacement F_fs / k under Wa.
+/// Throws primap::invalid_argument on bad plant or design parameters.
+inline PointingLoop design_pointing_loop(const PlantParameters& plant_parameters,
+                                         const PointingLoopDesign& d = PointingLoopDesign{}) {
+  const HexapodPlant plant(plant_parameters);
+  const double fs = plant_parameters.loop_rate_hz;
+  PointingLoop loop;
+  loop.design = d;
+  loop.controller = controller_parameters_for(plant_parameters);
+  const PointingMapping wa(loop.controller.jacobian, Eigen::Matrix<double, 6, 6>::Identity(),
+                           Eigen::Matrix<double, 4, 4>::Zero());
+  const ContinuousDesign shape = pointing_compensator_shape(d, fs);
+  const Discretization disc{fs, d.crossover_hz};
+  const double full_scale_dl =
+      plant_parameters.full_scale_force_n() / plant_parameters.strut_stiffness_n_per_m;
+  for (int axis = 0; axis < 2; ++axis) {
+    const PointingCompensator unit = PointingCompensator::from_continuous(shape, disc);
+    const double l1 = std::abs(unit.frequency_response(d.crossover_hz) *
+                               mdof_plant_response(plant, wa.major_gain(), axis, axis, d.crossover_hz));
+    if (!(std::isfinite(l1) && l1 > 0.0)) {
+      detail::design::fail("the loop has no finite, non-zero gain at crossover_hz = " +
+                           detail::design::fmt(d.crossover_hz) + " Hz");
+    }
+    ContinuousDesign g = shape;
+    g.gain = 1.0 / l1;
+    const double limit = full_scale_dl / wa.major_gain().col(axis).cwiseAbs().maxCoeff();
+    const PointingCompensator c = PointingCompensator::from_continuous(g, disc, {-limit, limit});
+    (axis == 0 ? loop.g_alpha : loop.g_beta) = c;
+  }
+  return loop;
+}
+
+/// Margins of a SISO loop from its response `open_loop(f_hz)` on [f_min, f_max] [Hz], scanned
+/// on `points` log-spaced frequencies and refined by bisection. Crossings closer together than
+/// the grid can be missed; 20000 points resolve 0.05 % of frequency.
+template <typename OpenLoop>
+LoopMargins loop_margins(OpenLoop&& open_loop, double f_min, double f_max, int points = 20000) {
+  if (!(f_min > 0.0 && f_max > f_min && points >= 2)) {
+    throw invalid_argument("loop_margins: need 0 < f_min < f_max and points >= 2");
+  }
+  using C = std::complex<double>;
+  namespace dd = detail::design;
+  LoopMargins m;
+  const double ratio = std::log(f_max / f_min) / (points - 1);
+  double f_prev = f_min;
+  C l_prev = open_loop(f_min);
+  const auto mag_db = [&](double f) { return 20.0 * std::log10(std::abs(open_loop(f))); };
+  const auto imag = [&](double f) { return open_loop(f).imag(); };
+  for (int i = 1; i < points; ++i) {
+    const double f = i == points - 1 ? f_max : f_min * std::exp(ratio * i);
+    const C l = open_loop(f);
+    if ((std::abs(l_prev) > 1.0) != (std::abs(l) > 1.0)) {
+      const double fc = dd::bisect(mag_db, f_prev, f);
+      double pm = 180.0 + std::arg(open_loop(fc)) * 180.0 / detail::compensator::pi;
+      if (pm > 180.0) pm -= 360.0;  // distance from -180 deg, in (-180, 180]
+      if (m.gain_crossovers == 0) m.crossover_hz = fc;
+      if (!(pm >= m.phase_margin_deg)) m.phase_margin_deg = pm;  // NaN-safe min
+      ++m.gain_crossovers;
+    }
+    if ((l_prev.imag() < 0.0) != (l.imag() < 0.0) && l_prev.real() < 0.0 && l.real() < 0.0) {
+      const double fp = dd::bisect(imag, f_prev, f);
+      const double mag = std::abs(open_loop(fp));
+      const double margin = -20.0 * std::log10(mag);
+      if (mag < 1.0) {
+        if (margin < m.gain_margin_db) {
+          m.gain_margin_db = margin;
+          m.phase_crossover_hz = fp;
+        }
+      } else if (-margin < m.lower_gain_margin_db) {
+        m.lower_gain_margin_db = -margin;
+      }
+    }
+    f_prev = f;
+    l_prev = l;
+  }
+  return m;
+}
+
+/// State-space form of a discrete compensator that reproduces Compensator::step exactly (without
+/// the output limits): each section in transposed direct form II with states (s1, s2),
+///     y = b0 x + s1,   s1' = (b1 - a1 b0) x - a1 s1 + s2,   s2' = (b2 - a2 b0) x - a2 s1,
+/// the sections in cascade, the output times the gain.
+inline DiscreteStateSpace state_space(const PointingCompensator& g) {
+  const int n = g.section_count();
+  DiscreteStateSpace ss;
+  ss.a = Eigen::MatrixXd::Zero(2 * n, 2 * n);
+  ss.b = Eigen::MatrixXd::Zero(2 * n, 1);
+  ss.c = Eigen::MatrixXd::Zero(1, 2 * n);
+  ss.d = Eigen::MatrixXd::Zero(1, 1);
+  // Track the current signal v = cv x_state + dv u through the cascade.
+  Eigen::RowVectorXd cv = Eigen::RowVectorXd::Zero(2 * n);
+  double dv = 1.0;
+  for (int i = 0; i < n; ++i) {
+    const DiscreteSection s = g.section(i);
+    const int k = 2 * i;
+    // Section input x = cv state + dv u; output y = b0 x + s1.
+    Eigen::RowVectorXd cy = s.b0 * cv;
+    cy(k) += 1.0;
+    const double dy = s.b0 * dv;
+    // s1' = b1 x - a1 y + s2 ; s2' = b2 x - a2 y
+    ss.a.row(k) = s.b1 * cv - s.a1 * cy;
+    ss.a(k, k + 1) += 1.0;
+    ss.b(k, 0) = s.b1 * dv - s.a1 * dy;
+    ss.a.row(k + 1) = s.b2 * cv - s.a2 * cy;
+    ss.b(k + 1, 0) = s.b2 * dv - s.a2 * dy;
+    cv = cy;
+    dv = dy;
+  }
+  ss.c = g.gain() * cv;
+  ss.d(0, 0) = g.gain() * dv;
+  return ss;
+}
+
+/// Poles of the closed loop with both axes closed (plant, delay line, mapping gain gm, both
+/// compensators times gain_scale; no noise or limits), from the eigenvalues of the closed-loop
+/// state matrix. States: plant (12), G_alpha, G_beta, and 2 d delay states.
+inline std::vector<std::complex<double>> closed_loop_poles(const HexapodPlant& plant,
+                                                          const Eigen::Matrix<double, 6, 2>& gm,
+                                                          const PointingCompensator& ga,
+                                                          const PointingCompensator& gb,
+                                                          double gain_scale = 1.0) {
+  const DiscreteStateSpace ca = state_space(ga), cb = state_space(gb);
+  const int na = static_cast<int>(ca.a.rows()), nb = static_cast<int>(cb.a.rows());
+  const int d = plant.parameters().computation_delay_samples;
+  const int n = 12 + na + nb + 2 * d;
+  const int ia = 12, ib = 12 + na, id = 12 + na + nb;
+  // Output y = Cy z (alpha, beta); error e = -y; u = Cc xc + Dc e (2 x 1).
+  Eigen::MatrixXd cy = Eigen::MatrixXd::Zero(2, 12);
+  cy.leftCols(6) = plant.jacobian().topRows(2);
+  // u as a row combination of the full state: u = U x.
+  Eigen::MatrixXd u = Eigen::MatrixXd::Zero(2, n);
+  u.block(0, ia, 1, na) = gain_scale * ca.c;
+  u.block(1, ib, 1, nb) = gain_scale * cb.c;
+  u.block(0, 0, 1, 12) -= gain_scale * ca.d(0, 0) * cy.row(0);
+  u.block(1, 0, 1, 12) -= gain_scale * cb.d(0, 0) * cy.row(1);
+  const Eigen::MatrixXd bw =
+      plant.discrete_input_matrix() * (plant.parameters().strut_stiffness_n_per_m * gm);  // 12 x 2
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(n, n);
+  a.topLeftCorner(12, 12) = plant.discrete_state_matrix();
+  if (d == 0) {
+    a.topRows(12) += bw * u;
+  } else {
+    a.block(0, id + 2 * (d - 1), 12, 2) += bw;  // the oldest delayed command drives the plant
+    a.block(id, 0, 2, n) += u;                  // newest delay state <- u_k
+    for (int j = 1; j < d; ++j) a.block(id + 2 * j, id + 2 * (j - 1), 2, 2).setIdentity();
+  }
+  a.block(ia, ia, na, na) += ca.a;
+  a.block(ia, 0, na, 12) -= ca.b * cy.row(0);  // the scale acts on the output only (u above)
+  a.block(ib, ib, nb, nb) += cb.a;
+  a.block(ib, 0, nb, 12) -= cb.b * cy.row(1);
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(a, false);
+  std::vector<std::complex<double>> poles(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) poles[static_cast<std::size_t>(i)] = es.eigenvalues()(i);
+  return poles;
+}
+
+/// Margins of both SISO loops (other loop open) from the discrete plant response and the
+/// closed-loop poles with both closed, for the weighting W1 (W2 = 0).
+inline PointingLoopAnalysis analyze_pointing_loop(
+    const PlantParameters& plant_parameters, const PointingLoop& loop,
+    const Eigen::Matrix<double, 6, 6>& W1 = Eigen::Matrix<double, 6, 6>::Identity()) {
+  const HexapodPlant plant(plant_parameters);
+  const PointingMapping map(loop.controller.jacobian, W1, Eigen::Matrix<double, 4, 4>::Zero());
+  const Eigen::Matrix<double, 6, 2> gm = map.major_gain();
+  const double f_max = 0.5 * plant_parameters.loop_rate_hz * (1.0 - 1e-6);
+  PointingLoopAnalysis r;
+  r.alpha = loop_margins(
+      [&](double f) { return loop.g_alpha.frequency_response(f) * mdof_plant_response(plant, gm, 0, 0, f); },
+      0.1, f_max);
+  r.beta = loop_margins(
+      [&](double f) { return loop.g_beta.frequency_response(f) * mdof_plant_response(plant, gm, 1, 1, f); },
+      0.1, f_max);
+  r.closed_loop_poles = closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta);
+  for (const auto& p : r.closed_loop_poles) r.spectral_radius = std::max(r.spectral_radius, std::abs(p));
+  return r;
+}
+
+}  // namespace primap

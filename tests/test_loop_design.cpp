@@ -1,0 +1,270 @@
+// Tests of include/primap/design.hpp: the default pointing-loop design for the simulated rig
+// (issue 3, section 3). The discrete open loop G(z) z^-d P(z) is computed from the plant model
+// (its exact ZOH matrices), checked against a sine-sweep of the simulator itself, and must give
+// gain margin >= 6 dB, phase margin >= 35 deg and closed-loop poles inside the unit circle. The
+// margin finder is checked on an analytic loop, and the gain margin against the closed-loop
+// eigenvalues (scaling the loop gain across the margin must cross |z| = 1).
+
+#include "primap/design.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <complex>
+#include <cstdio>
+
+namespace {
+
+using primap::DacCommand;
+using primap::HexapodPlant;
+using primap::LoopMargins;
+using primap::PlantParameters;
+using primap::PointingCompensator;
+using primap::PointingLoop;
+using primap::PointingLoopAnalysis;
+using primap::PointingLoopDesign;
+using primap::PointingMapping;
+using cplx = std::complex<double>;
+using Matrix6 = Eigen::Matrix<double, 6, 6>;
+using Matrix4 = Eigen::Matrix<double, 4, 4>;
+using Gain = Eigen::Matrix<double, 6, 2>;
+using testing::HasSubstr;
+
+const double kPi = std::acos(-1.0);
+
+Matrix6 weighting(int which) {
+  Eigen::Matrix<double, 6, 1> d;
+  if (which == 0) d << 1, 1, 1, 1, 1, 1;
+  if (which == 1) d << 2, 1, 2, 1, 2, 1;
+  if (which == 2) d << 1, 2, 1, 2, 1, 2;
+  return d.asDiagonal();
+}
+
+Gain major_gain(const Matrix6& w1) {
+  return PointingMapping(primap::CubicHexapod{}.jacobian(), w1, Matrix4::Zero()).major_gain();
+}
+
+double spectral_radius(const std::vector<cplx>& poles) {
+  double r = 0;
+  for (const cplx& p : poles) r = std::max(r, std::abs(p));
+  return r;
+}
+
+TEST(LoopMargins, AnalyticIntegratorWithDelay) {
+  // L(jw) = wc / (jw) e^{-jw tau}: |L| = 1 at wc; PM = 90 deg - wc tau; the phase reaches
+  // -180 deg at w = pi / (2 tau), where |L| = wc / w.
+  const double wc = 2 * kPi * 10.0, tau = 5e-3;
+  const auto l = [&](double f) {
+    const double w = 2 * kPi * f;
+    return wc / cplx(0.0, w) * std::polar(1.0, -w * tau);
+  };
+  const LoopMargins m = primap::loop_margins(l, 0.1, 80.0);
+  EXPECT_EQ(m.gain_crossovers, 1);
+  EXPECT_NEAR(m.crossover_hz, 10.0, 1e-9);
+  EXPECT_NEAR(m.phase_margin_deg, 90.0 - wc * tau * 180.0 / kPi, 1e-6);
+  EXPECT_NEAR(m.phase_crossover_hz, 1.0 / (4 * tau), 1e-9);
+  EXPECT_NEAR(m.gain_margin_db, 20 * std::log10((kPi / (2 * tau)) / wc), 1e-6);
+  EXPECT_TRUE(std::isinf(m.lower_gain_margin_db));
+}
+
+TEST(LoopMargins, AnalyticThirdOrderLoop) {
+  // L(s) = K / (s (s + 1)(s + 2)): phase -180 deg at w = sqrt(2), |L| = K / 6 there.
+  const double K = 2.0;
+  const auto l = [&](double f) {
+    const cplx s(0.0, 2 * kPi * f);
+    return K / (s * (s + 1.0) * (s + 2.0));
+  };
+  const LoopMargins m = primap::loop_margins(l, 1e-3, 10.0);
+  EXPECT_NEAR(m.phase_crossover_hz, std::sqrt(2.0) / (2 * kPi), 1e-9);
+  EXPECT_NEAR(m.gain_margin_db, 20 * std::log10(6.0 / K), 1e-6);
+  // |L(j wc)| = 1 holds at the reported crossover.
+  EXPECT_NEAR(std::abs(l(m.crossover_hz)), 1.0, 1e-9);
+}
+
+TEST(CompensatorStateSpace, ReproducesStepExactly) {
+  const PointingLoop loop = primap::design_pointing_loop(PlantParameters{});
+  // Without limits, so the comparison is linear.
+  PointingCompensator g = loop.g_alpha;
+  ASSERT_EQ(g.set_output_limits(-INFINITY, INFINITY), primap::Status::ok);
+  const primap::DiscreteStateSpace ss = primap::state_space(g);
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(ss.a.rows());
+  primap::detail::Xoshiro256 rng(7);
+  double scale = 0.0;
+  for (int k = 0; k < 2000; ++k) {
+    const double e = (rng.uniform() - 0.5) * 1e-5;
+    const double y_ss = (ss.c * x)(0) + ss.d(0, 0) * e;
+    x = ss.a * x + ss.b * e;
+    const double y = g.step(e);
+    scale = std::max(scale, std::abs(y));
+    // Same arithmetic in another order: rounding differences only (the double integrator
+    // accumulates them, hence relative to the largest output so far).
+    ASSERT_NEAR(y_ss, y, 1e-7 * scale) << k;
+  }
+  EXPECT_GT(scale, 1e-7);
+}
+
+// The analysis model P(z) (matrices of the plant) against the simulator itself: drive the
+// commanded MDOF displacement with a sine through the DAC conversion (rounding included) and
+// measure the alpha response by a DFT over whole periods in steady state. Under Wb, so the SDOF
+// modes are excited too: alpha must not see them.
+TEST(PlantResponse, MatchesSineSweepOfTheSimulator) {
+  PlantParameters p;
+  p.psd_noise_rms_rad = 0.0;
+  p.disturbance_force_rms_n = 0.0;
+  const HexapodPlant model(p);
+  const Gain gm = major_gain(weighting(1));
+  const double cpm = p.strut_stiffness_n_per_m * 32767.0 / p.full_scale_force_n();
+  for (double f : {2.0, 5.0, 15.0, 16.0, 30.0, 100.0, 400.0}) {
+    HexapodPlant plant(p);
+    const double amp = 1e-3;  // [rad] 1 mrad: rounding to counts is below 1e-4 of the signal
+    const int settle = 6000, n = 2000;  // 3 s transient (tilt decays by e^-15), 1 s window
+    cplx y_dft(0, 0), u_dft(0, 0);
+    for (int k = 0; k < settle + n; ++k) {
+      // The output measured after step() belongs to time k + 1; the input handed in at k.
+      const double u = amp * std::sin(2 * kPi * f * k / p.loop_rate_hz);
+      const Eigen::Matrix<double, 6, 1> dl = gm.col(0) * u;
+      DacCommand dac;
+      for (int i = 0; i < 6; ++i) dac[i] = static_cast<std::int16_t>(std::lround(dl(i) * cpm));
+      if (k >= settle) u_dft += u * std::polar(1.0, -2 * kPi * f * k / p.loop_rate_hz);
+      plant.step(dac);
+      if (k >= settle) {
+        y_dft += plant.pose()(0) * std::polar(1.0, -2 * kPi * f * (k + 1) / p.loop_rate_hz);
+      }
+    }
+    const cplx measured = y_dft / u_dft;
+    const cplx predicted = primap::mdof_plant_response(model, gm, 0, 0, f);
+    EXPECT_NEAR(std::abs(measured / predicted), 1.0, 2e-3) << f << " Hz";
+    EXPECT_NEAR(std::arg(measured / predicted) * 180 / kPi, 0.0, 0.1) << f << " Hz";
+    // No cross-coupling into beta (the task-space dynamics are diagonal).
+    EXPECT_LT(std::abs(primap::mdof_plant_response(model, gm, 1, 0, f)), 1e-9 * std::abs(predicted));
+  }
+  // Unit DC gain, and the tilt resonance at 15.85 Hz (peak ~ 1 / (2 zeta) = 10).
+  EXPECT_NEAR(std::abs(primap::mdof_plant_response(model, gm, 0, 0, 1e-3)), 1.0, 1e-6);
+  EXPECT_GT(std::abs(primap::mdof_plant_response(model, gm, 0, 0, 15.85)), 8.0);
+}
+
+TEST(DefaultDesign, MeetsTheMarginsAndIsStable) {
+  const PlantParameters p;
+  const PointingLoop loop = primap::design_pointing_loop(p);
+  const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
+  for (const LoopMargins* m : {&a.alpha, &a.beta}) {
+    EXPECT_NEAR(m->crossover_hz, 30.0, 0.01);
+    EXPECT_GE(m->phase_margin_deg, 35.0);
+    EXPECT_GE(m->gain_margin_db, 6.0);
+    EXPECT_GE(m->lower_gain_margin_db, 6.0);  // infinite: no conditional stability
+    EXPECT_EQ(m->gain_crossovers, 1);
+  }
+  EXPECT_LT(a.spectral_radius, 1.0);
+  std::printf(
+      "default pointing loop at %.0f Hz, delay %d sample(s):\n"
+      "  alpha: crossover %.2f Hz, phase margin %.1f deg, gain margin %.1f dB at %.1f Hz\n"
+      "  beta:  crossover %.2f Hz, phase margin %.1f deg, gain margin %.1f dB at %.1f Hz\n"
+      "  closed loop (both axes): %zu poles, spectral radius %.5f\n",
+      p.loop_rate_hz, p.computation_delay_samples, a.alpha.crossover_hz, a.alpha.phase_margin_deg,
+      a.alpha.gain_margin_db, a.alpha.phase_crossover_hz, a.beta.crossover_hz,
+      a.beta.phase_margin_deg, a.beta.gain_margin_db, a.beta.phase_crossover_hz,
+      a.closed_loop_poles.size(), a.spectral_radius);
+  RecordProperty("crossover_hz", std::to_string(a.alpha.crossover_hz));
+  RecordProperty("phase_margin_deg", std::to_string(a.alpha.phase_margin_deg));
+  RecordProperty("gain_margin_db", std::to_string(a.alpha.gain_margin_db));
+  // Closed loop: 12 plant + 2 x (3 sections x 2) compensator + 2 delay states.
+  EXPECT_EQ(a.closed_loop_poles.size(), 12u + 12u + 2u);
+}
+
+TEST(DefaultDesign, GainMarginAgreesWithClosedLoopEigenvalues) {
+  const PlantParameters p;
+  const PointingLoop loop = primap::design_pointing_loop(p);
+  const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
+  const HexapodPlant plant(p);
+  const Gain gm = major_gain(Matrix6::Identity());
+  const double g = std::pow(10.0, a.alpha.gain_margin_db / 20.0);
+  EXPECT_LT(spectral_radius(primap::closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta, 0.98 * g)), 1.0);
+  EXPECT_GT(spectral_radius(primap::closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta, 1.02 * g)), 1.0);
+  // At exactly the margin a pole pair sits on the unit circle at the phase crossover frequency.
+  const std::vector<cplx> marginal = primap::closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta, g);
+  double best = 1e9;
+  for (const cplx& z : marginal) {
+    if (std::abs(std::abs(z) - 1.0) < 1e-4) {
+      best = std::min(best, std::abs(std::arg(z) * p.loop_rate_hz / (2 * kPi) - a.alpha.phase_crossover_hz));
+    }
+  }
+  EXPECT_LT(best, 0.05);
+}
+
+TEST(DefaultDesign, IdenticalForTheThreeWeightings) {
+  // The compensators stay unchanged across the experiments (paper, Section 3), which is right
+  // because the MDOF loop does not depend on W1 for the cubic FJH (design.hpp file comment).
+  const PlantParameters p;
+  const PointingLoop loop = primap::design_pointing_loop(p);
+  const PointingLoopAnalysis wa = primap::analyze_pointing_loop(p, loop, weighting(0));
+  for (int w = 1; w < 3; ++w) {
+    const PointingLoopAnalysis o = primap::analyze_pointing_loop(p, loop, weighting(w));
+    EXPECT_NEAR(o.alpha.phase_margin_deg, wa.alpha.phase_margin_deg, 1e-6);
+    EXPECT_NEAR(o.alpha.gain_margin_db, wa.alpha.gain_margin_db, 1e-6);
+    EXPECT_NEAR(o.beta.crossover_hz, wa.beta.crossover_hz, 1e-6);
+    EXPECT_LT(o.spectral_radius, 1.0);
+  }
+}
+
+TEST(DefaultDesign, CompensatorShapeAndLimits) {
+  const PlantParameters p;
+  const PointingLoop loop = primap::design_pointing_loop(p);
+  // Double integrator: |G| grows as 1/f^2 well below the integrator zeros.
+  const double r = std::abs(loop.g_alpha.frequency_response(0.01)) /
+                   std::abs(loop.g_alpha.frequency_response(0.02));
+  EXPECT_NEAR(r, 4.0, 0.01);
+  EXPECT_EQ(loop.g_alpha.section_count(), 3);
+  EXPECT_EQ(loop.g_alpha.sample_rate_hz(), 2000.0);
+  // Output limit: the pure tilt at which the most loaded strut reaches F_fs / k = 625 um.
+  const Gain gm = major_gain(Matrix6::Identity());
+  EXPECT_NEAR(loop.g_alpha.upper_limit(), 12.5 / 2e4 / gm.col(0).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_NEAR(loop.g_beta.lower_limit(), -12.5 / 2e4 / gm.col(1).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_GT(loop.g_alpha.upper_limit(), 3e-3);  // well beyond the 500 urad spiral
+  EXPECT_EQ(loop.controller.dac_full_scale_force_n, 12.5);
+  EXPECT_EQ(loop.controller.stroke_m, 0.000635);
+}
+
+TEST(DefaultDesign, OtherLoopRatesStayStableWithMargins) {
+  for (double fs : {1000.0, 4000.0}) {
+    PlantParameters p;
+    p.loop_rate_hz = fs;
+    PointingLoopDesign d;
+    d.rolloff_hz = std::min(d.rolloff_hz, 0.35 * fs);  // keep the roll-off below Nyquist
+    const PointingLoop loop = primap::design_pointing_loop(p, d);
+    const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
+    EXPECT_NEAR(a.alpha.crossover_hz, 30.0, 0.01) << fs;
+    // At 1 kHz the sample of delay costs twice the phase (10.8 deg at 30 Hz instead of 5.4).
+    EXPECT_GE(a.alpha.phase_margin_deg, fs < 2000.0 ? 30.0 : 35.0) << fs;
+    EXPECT_GE(a.alpha.gain_margin_db, 6.0) << fs;
+    EXPECT_LT(a.spectral_radius, 1.0) << fs;
+  }
+}
+
+TEST(DefaultDesign, RejectsBadDesignParametersNamingThem) {
+  const auto expect_throw = [](PointingLoopDesign d, const char* name) {
+    try {
+      (void)primap::design_pointing_loop(PlantParameters{}, d);
+      ADD_FAILURE() << "no exception for " << name;
+    } catch (const primap::invalid_argument& e) {
+      EXPECT_THAT(e.what(), HasSubstr(name));
+    }
+  };
+  PointingLoopDesign d;
+  d.crossover_hz = 1500.0;
+  expect_throw(d, "crossover_hz");
+  d = PointingLoopDesign{};
+  d.integrator_zero_hz = 40.0;
+  expect_throw(d, "integrator_zero_hz");
+  d = PointingLoopDesign{};
+  d.lead_phase_deg = 95.0;
+  expect_throw(d, "lead_phase_deg");
+  d = PointingLoopDesign{};
+  d.rolloff_hz = 20.0;
+  expect_throw(d, "rolloff_hz");
+  d = PointingLoopDesign{};
+  d.rolloff_damping = 0.0;
+  expect_throw(d, "rolloff_damping");
+}
+
+}  // namespace
