@@ -98,6 +98,7 @@ class ForceMapping {
   const TaskJacobian& jacobian() const noexcept { return J_; }
 
  private:
+  static constexpr int K = N + M2;  // work size of every decomposition (see detail/linalg.hpp)
   Scalar tol(Eigen::Index rows, Eigen::Index cols) const noexcept {
     return options_.rank_tolerance > 0 ? options_.rank_tolerance
                                        : detail::default_rank_tolerance<Scalar>(rows, cols);
@@ -109,9 +110,9 @@ class ForceMapping {
       d = detail::Diagnostic{Status::non_finite_input, "J"};
       return false;
     }
-    const detail::WeightKind k3 = detail::classify_weight(W3, options_.rank_tolerance, "W3", d);
+    const detail::WeightKind k3 = detail::classify_weight<K>(W3, options_.rank_tolerance, "W3", d);
     if (k3 == detail::WeightKind::invalid) return false;
-    const detail::WeightKind k4 = detail::classify_weight(W4, options_.rank_tolerance, "W4", d);
+    const detail::WeightKind k4 = detail::classify_weight<K>(W4, options_.rank_tolerance, "W4", d);
     if (k4 == detail::WeightKind::invalid) return false;
     if (k3 == detail::WeightKind::zero && k4 == detail::WeightKind::zero) {
       d = detail::Diagnostic{Status::all_weights_zero, "W3 and W4"};
@@ -133,7 +134,7 @@ class ForceMapping {
       cm.template topRows<N>().noalias() = W3 * jst;
       cm.template bottomRows<M2>() = W4;
       Eigen::Matrix<Scalar, M2, N + M2> c_pinv;
-      detail::pseudo_inverse(cm, c_pinv, tol(N + M2, M2));
+      detail::pseudo_inverse<K>(cm, c_pinv, tol(N + M2, M2));
       f_m.noalias() = -(c_pinv.template leftCols<N>() * (W3 * jmt));
       f_t.noalias() = c_pinv.template leftCols<N>() * W3;
       f_s.noalias() = c_pinv.template rightCols<M2>() * W4;
@@ -142,14 +143,14 @@ class ForceMapping {
       c = SolutionCase::theorem_2_8;
       const Eigen::Matrix<Scalar, N, M2> a = W3 * jst;
       Eigen::Matrix<Scalar, M2, N> a_pinv;
-      detail::pseudo_inverse(a, a_pinv, tol(N, M2));
+      detail::pseudo_inverse<K>(a, a_pinv, tol(N, M2));
       f_t.noalias() = a_pinv * W3;
       f_m.noalias() = -(f_t * jmt);
       f_s.setZero();
     } else {
       // Theorem 2.9: fs = fsd, valid when Js has full row rank.
       c = SolutionCase::theorem_2_9;
-      const auto info = detail::rank_info(J.template bottomRows<M2>().eval(), tol(M2, N));
+      const auto info = detail::rank_info<K>(J.template bottomRows<M2>().eval(), tol(M2, N));
       if (info.rank < M2) {
         d = detail::Diagnostic{Status::rank_deficient_secondary, "Js (the last M2 rows of J)",
                                static_cast<long>(info.rank), static_cast<long>(M2),

@@ -100,7 +100,7 @@ inline std::string format_diagnostic(const char* who, const Diagnostic& d) {
 /// Classification of a square weight: exactly zero, nonsingular, or neither (error).
 enum class WeightKind { zero, nonsingular, invalid };
 
-template <typename Matrix>
+template <int K, typename Matrix>
 WeightKind classify_weight(const Matrix& w, typename Matrix::Scalar tol, const char* name,
                            Diagnostic& d) noexcept {
   if (!w.allFinite()) {
@@ -109,7 +109,7 @@ WeightKind classify_weight(const Matrix& w, typename Matrix::Scalar tol, const c
   }
   if (is_exactly_zero(w)) return WeightKind::zero;
   const auto tol_used = tol > 0 ? tol : default_rank_tolerance<typename Matrix::Scalar>(w.rows(), w.cols());
-  const auto info = rank_info(w, tol_used);
+  const auto info = rank_info<K>(w, tol_used);
   if (info.rank < w.rows()) {
     d = Diagnostic{Status::singular_weight, name, static_cast<long>(info.rank),
                    static_cast<long>(w.rows()), static_cast<double>(info.sigma_min),

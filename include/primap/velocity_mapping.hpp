@@ -101,10 +101,12 @@ class VelocityMapping {
       throw invalid_argument(buf);
     }
     // Orthonormal complement: the right singular vectors of Sm beyond its rank M1.
-    Eigen::JacobiSVD<MajorSubspace> svd(Sm, Eigen::ComputeFullV);
+    Eigen::Matrix<Scalar, M, M1> sm_pinv;
+    detail::DynColMatrix<Scalar, M, M> complement;
+    detail::pinv_and_null_space<K>(Sm, sm_pinv, complement, detail::default_rank_tolerance<Scalar>(M1, M));
     TaskBasis basis;
     basis.template topRows<M1>() = Sm;
-    basis.template bottomRows<M2>() = svd.matrixV().template rightCols<M2>().transpose();
+    basis.template bottomRows<M2>() = complement.transpose();  // exactly M2 columns: Sm has rank M1
     VelocityMapping vm(basis * J_full, W1, W2, options);
     vm.basis_ = basis;
     return vm;
@@ -168,6 +170,7 @@ class VelocityMapping {
   const detail::DynColMatrix<Scalar, N, N>& major_null_space() const noexcept { return nm_; }
 
  private:
+  static constexpr int K = N + M2;  // work size of every decomposition (see detail/linalg.hpp)
   using NullBasis = detail::DynColMatrix<Scalar, N, N>;
 
   Scalar tol(Eigen::Index rows, Eigen::Index cols) const noexcept {
@@ -183,9 +186,9 @@ class VelocityMapping {
       d = detail::Diagnostic{Status::non_finite_input, "J"};
       return false;
     }
-    const detail::WeightKind k1 = detail::classify_weight(W1, options_.rank_tolerance, "W1", d);
+    const detail::WeightKind k1 = detail::classify_weight<K>(W1, options_.rank_tolerance, "W1", d);
     if (k1 == detail::WeightKind::invalid) return false;
-    const detail::WeightKind k2 = detail::classify_weight(W2, options_.rank_tolerance, "W2", d);
+    const detail::WeightKind k2 = detail::classify_weight<K>(W2, options_.rank_tolerance, "W2", d);
     if (k2 == detail::WeightKind::invalid) return false;
     if (k1 == detail::WeightKind::zero && k2 == detail::WeightKind::zero) {
       d = detail::Diagnostic{Status::all_weights_zero, "W1 and W2"};
@@ -196,7 +199,7 @@ class VelocityMapping {
     const SecondaryJacobian Js = J.template bottomRows<M2>();
     Eigen::Matrix<Scalar, N, M1> jm_pinv;
     NullBasis nm;  // Ñm: orthonormal columns spanning null(Jm); every solution is Jm+ vmd + Ñm z
-    const auto info = detail::pinv_and_null_space(Jm, jm_pinv, nm, tol(M1, N));
+    const auto info = detail::pinv_and_null_space<K>(Jm, jm_pinv, nm, tol(M1, N));
     if (info.rank < M1 && options_.rank_policy == RankPolicy::reject) {
       d = detail::Diagnostic{Status::rank_deficient_major, "Jm (the first M1 rows of J)",
                              static_cast<long>(info.rank), static_cast<long>(M1),
@@ -210,7 +213,7 @@ class VelocityMapping {
     JointGain gq;
     SecondaryGain gs;
     SolutionCase c;
-    const Eigen::Index k = nm.cols();
+    const Eigen::Index k = nm.cols();  // dim null(Jm)
     if (k1 == detail::WeightKind::nonsingular && k2 == detail::WeightKind::nonsingular) {
       // Theorem 2.3, eq. (7): A = [W1 Ñm; W2 Js Ñm], B = [W1 Jm+; W2 Js Jm+],
       // q = (Jm+ - Ñm A+ B) vmd + Ñm A+ [W1 qd; W2 vsd].
@@ -222,7 +225,7 @@ class VelocityMapping {
       b.template topRows<N>().noalias() = W1 * jm_pinv;
       b.template bottomRows<M2>().noalias() = W2 * (Js * jm_pinv);
       Eigen::Matrix<Scalar, Eigen::Dynamic, N + M2, Eigen::ColMajor, N, N + M2> a_pinv;
-      detail::pseudo_inverse(a, a_pinv, tol(N + M2, k));
+      detail::pseudo_inverse<K>(a, a_pinv, tol(N + M2, k));
       const Eigen::Matrix<Scalar, N, N + M2> nm_a_pinv = nm * a_pinv;
       gm = jm_pinv - nm_a_pinv * b;
       gq.noalias() = nm_a_pinv.template leftCols<N>() * W1;
@@ -232,7 +235,7 @@ class VelocityMapping {
       c = SolutionCase::theorem_2_4;
       const detail::DynColMatrix<Scalar, N, N> a = W1 * nm;
       Eigen::Matrix<Scalar, Eigen::Dynamic, N, Eigen::ColMajor, N, N> a_pinv;
-      detail::pseudo_inverse(a, a_pinv, tol(N, k));
+      detail::pseudo_inverse<K>(a, a_pinv, tol(N, k));
       const Eigen::Matrix<Scalar, N, N> p = nm * a_pinv * W1;  // Ñm (W1 Ñm)+ W1
       gm = jm_pinv - p * jm_pinv;
       gq = p;
@@ -247,7 +250,7 @@ class VelocityMapping {
       const detail::DynColMatrix<Scalar, M2, N> a = W2 * (Js * nm);
       const Eigen::Matrix<Scalar, M2, M1> b = W2 * (Js * jm_pinv);
       Eigen::Matrix<Scalar, Eigen::Dynamic, M2, Eigen::ColMajor, N, M2> a_pinv;
-      detail::pseudo_inverse(a, a_pinv, tol(M2, k));
+      detail::pseudo_inverse<K>(a, a_pinv, tol(M2, k));
       const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, N, N> null_a =
           Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, N, N>::Identity(k, k) -
           a_pinv * a;

@@ -1,8 +1,13 @@
 #pragma once
 /// \file detail/linalg.hpp
-/// Internal fixed-size / max-size linear algebra used by the mappings' (re)configuration.
-/// Everything here works on Eigen types whose storage is bounded at compile time, so it never
-/// touches the heap (checked by tests/test_no_malloc.cpp).
+/// Internal linear algebra used by the mappings' (re)configuration.
+///
+/// Every decomposition runs on one square work type per mapping, `Work<Scalar, K>` (runtime size,
+/// compile-time maximum K x K, so it lives on the stack and never touches the heap), and every
+/// matrix is zero-padded to square before its SVD. Padding adds only exact zero singular values,
+/// so pseudo-inverses, ranks and null spaces are unchanged, and one JacobiSVD without QR
+/// preconditioner serves all shapes: this keeps compile times and code size small across the many
+/// size combinations a user may instantiate.
 
 #include <Eigen/Core>
 #include <Eigen/SVD>
@@ -12,98 +17,100 @@
 
 namespace primap::detail {
 
+template <typename Scalar, int K>
+using Work = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, K, K>;
+
+/// A matrix with `Rows` rows and a runtime number of columns, at most `MaxCols` (null-space
+/// bases, whose width is known only after a rank decision).
+/// (Eigen requires a compile-time row vector to be row-major.)
+template <typename Scalar, int Rows, int MaxCols>
+using DynColMatrix = Eigen::Matrix<Scalar, Rows, Eigen::Dynamic,
+                                   Rows == 1 ? Eigen::RowMajor : Eigen::ColMajor, Rows, MaxCols>;
+
 /// Default relative rank tolerance, as in LAPACK/numpy: eps * max(rows, cols).
 template <typename Scalar>
 constexpr Scalar default_rank_tolerance(Eigen::Index rows, Eigen::Index cols) noexcept {
   return std::numeric_limits<Scalar>::epsilon() * static_cast<Scalar>(std::max(rows, cols));
 }
 
-/// A matrix type with the same compile-time maximum size as `Rows x Cols` but a runtime number
-/// of columns (used for null-space bases whose width is only known after a rank decision).
-template <typename Scalar, int Rows, int MaxCols>
-using DynColMatrix = Eigen::Matrix<Scalar, Rows, Eigen::Dynamic, Eigen::ColMajor, Rows, MaxCols>;
-
 /// Singular values and rank of a matrix.
 template <typename Scalar>
 struct RankInfo {
   Eigen::Index rank = 0;
   Scalar sigma_max = 0;
-  Scalar sigma_min = 0;  ///< smallest of the min(rows, cols) singular values
+  Scalar sigma_min = 0;  ///< smallest of the min(rows, cols) singular values of the unpadded matrix
   Scalar threshold = 0;  ///< singular values at or below this count as zero
 };
 
+/// SVD of `a` zero-padded to a square n x n, n = max(rows, cols) <= K.
+template <int K, typename InMatrix>
+Eigen::JacobiSVD<Work<typename InMatrix::Scalar, K>, Eigen::NoQRPreconditioner> padded_svd(
+    const InMatrix& a, bool vectors) noexcept {
+  using Scalar = typename InMatrix::Scalar;
+  static_assert(InMatrix::MaxRowsAtCompileTime <= K && InMatrix::MaxColsAtCompileTime <= K,
+                "primap::detail: work size K too small for this matrix");
+  const Eigen::Index n = std::max(a.rows(), a.cols());
+  Work<Scalar, K> w = Work<Scalar, K>::Zero(n, n);
+  w.topLeftCorner(a.rows(), a.cols()) = a;
+  const unsigned opts = vectors ? (Eigen::ComputeFullU | Eigen::ComputeFullV) : 0u;
+  return Eigen::JacobiSVD<Work<Scalar, K>, Eigen::NoQRPreconditioner>(w, opts);
+}
+
+template <typename Svd, typename Scalar>
+RankInfo<Scalar> rank_of(const Svd& svd, Eigen::Index min_dim, Scalar rel_tol) noexcept {
+  RankInfo<Scalar> info;
+  const auto& s = svd.singularValues();
+  info.sigma_max = s(0);
+  info.sigma_min = s(min_dim - 1);
+  info.threshold = rel_tol * info.sigma_max;
+  for (Eigen::Index i = 0; i < min_dim; ++i) info.rank += (s(i) > info.threshold) ? 1 : 0;
+  return info;
+}
+
 /// Moore-Penrose pseudo-inverse by SVD with relative truncation `rel_tol * sigma_max`.
-/// `out` gets size cols x rows. Works for fixed and max-size matrices without allocation.
-template <typename InMatrix, typename OutMatrix>
+/// `out` is resized to cols x rows (fixed or max-size types: no allocation).
+template <int K, typename InMatrix, typename OutMatrix>
 RankInfo<typename InMatrix::Scalar> pseudo_inverse(const InMatrix& a, OutMatrix& out,
                                                    typename InMatrix::Scalar rel_tol) noexcept {
   using Scalar = typename InMatrix::Scalar;
-  using Plain = Eigen::Matrix<Scalar, InMatrix::RowsAtCompileTime, InMatrix::ColsAtCompileTime,
-                              Eigen::ColMajor, InMatrix::MaxRowsAtCompileTime,
-                              InMatrix::MaxColsAtCompileTime>;
-  RankInfo<Scalar> info;
   out.resize(a.cols(), a.rows());
   out.setZero();
-  if (a.rows() == 0 || a.cols() == 0) return info;
-  Eigen::JacobiSVD<Plain> svd(a, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  if (a.rows() == 0 || a.cols() == 0) return RankInfo<Scalar>{};
+  const auto svd = padded_svd<K>(a, true);
+  const auto info = rank_of(svd, std::min(a.rows(), a.cols()), rel_tol);
   const auto& s = svd.singularValues();
-  info.sigma_max = s(0);
-  info.sigma_min = s(s.size() - 1);
-  info.threshold = rel_tol * info.sigma_max;
-  for (Eigen::Index i = 0; i < s.size(); ++i) {
-    if (s(i) > info.threshold) {
-      out.noalias() += (svd.matrixV().col(i) / s(i)) * svd.matrixU().col(i).transpose();
-      ++info.rank;
-    }
-  }
+  for (Eigen::Index i = 0; i < info.rank; ++i)
+    out.noalias() += (svd.matrixV().col(i).head(a.cols()) / s(i)) *
+                     svd.matrixU().col(i).head(a.rows()).transpose();
   return info;
 }
 
 /// Rank information only.
-template <typename InMatrix>
+template <int K, typename InMatrix>
 RankInfo<typename InMatrix::Scalar> rank_info(const InMatrix& a,
                                               typename InMatrix::Scalar rel_tol) noexcept {
-  using Scalar = typename InMatrix::Scalar;
-  using Plain = Eigen::Matrix<Scalar, InMatrix::RowsAtCompileTime, InMatrix::ColsAtCompileTime,
-                              Eigen::ColMajor, InMatrix::MaxRowsAtCompileTime,
-                              InMatrix::MaxColsAtCompileTime>;
-  RankInfo<Scalar> info;
-  if (a.rows() == 0 || a.cols() == 0) return info;
-  Eigen::JacobiSVD<Plain> svd(a);
-  const auto& s = svd.singularValues();
-  info.sigma_max = s(0);
-  info.sigma_min = s(s.size() - 1);
-  info.threshold = rel_tol * info.sigma_max;
-  for (Eigen::Index i = 0; i < s.size(); ++i) info.rank += (s(i) > info.threshold) ? 1 : 0;
-  return info;
+  if (a.rows() == 0 || a.cols() == 0) return RankInfo<typename InMatrix::Scalar>{};
+  return rank_of(padded_svd<K>(a, false), std::min(a.rows(), a.cols()), rel_tol);
 }
 
-/// Pseudo-inverse of a wide or square `M x N` matrix `a` (M <= N is not required) together with an
-/// orthonormal basis of its null space (`basis` gets N - rank columns, each of unit length and
-/// orthogonal to the row space of `a`). One SVD serves both.
-template <typename InMatrix, typename PinvMatrix, typename BasisMatrix>
+/// Pseudo-inverse of an `M x N` matrix (M <= N) and an orthonormal basis of its null space:
+/// `basis` gets N - rank columns of unit length, orthogonal to the row space. One SVD serves both.
+template <int K, typename InMatrix, typename PinvMatrix, typename BasisMatrix>
 RankInfo<typename InMatrix::Scalar> pinv_and_null_space(const InMatrix& a, PinvMatrix& pinv,
                                                         BasisMatrix& basis,
                                                         typename InMatrix::Scalar rel_tol) noexcept {
-  using Scalar = typename InMatrix::Scalar;
-  using Plain = Eigen::Matrix<Scalar, InMatrix::RowsAtCompileTime, InMatrix::ColsAtCompileTime>;
-  RankInfo<Scalar> info;
-  Eigen::JacobiSVD<Plain> svd(a, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const auto svd = padded_svd<K>(a, true);
+  const auto info = rank_of(svd, std::min(a.rows(), a.cols()), rel_tol);
   const auto& s = svd.singularValues();
-  info.sigma_max = s(0);
-  info.sigma_min = s(s.size() - 1);
-  info.threshold = rel_tol * info.sigma_max;
   pinv.setZero();
-  for (Eigen::Index i = 0; i < s.size(); ++i) {
-    if (s(i) > info.threshold) {
-      pinv.noalias() += (svd.matrixV().col(i) / s(i)) * svd.matrixU().col(i).transpose();
-      ++info.rank;
-    }
-  }
-  // Columns rank..N-1 of V span the null space (V is orthogonal, sorted by singular value).
+  for (Eigen::Index i = 0; i < info.rank; ++i)
+    pinv.noalias() += (svd.matrixV().col(i).head(a.cols()) / s(i)) *
+                      svd.matrixU().col(i).head(a.rows()).transpose();
+  // Padding rows are zero, so V's first N rows and columns rank..N-1 (zero singular values,
+  // sorted last) span null(a); with a.rows() <= a.cols() the padded matrix is N x N.
   const Eigen::Index n = a.cols();
   basis.resize(n, n - info.rank);
-  basis = svd.matrixV().rightCols(n - info.rank);
+  basis = svd.matrixV().block(0, info.rank, n, n - info.rank);
   return info;
 }
 
@@ -111,11 +118,6 @@ RankInfo<typename InMatrix::Scalar> pinv_and_null_space(const InMatrix& a, PinvM
 template <typename Derived>
 bool is_exactly_zero(const Eigen::MatrixBase<Derived>& m) noexcept {
   return (m.array() == typename Derived::Scalar(0)).all();
-}
-
-template <typename Derived>
-bool all_finite(const Eigen::MatrixBase<Derived>& m) noexcept {
-  return m.allFinite();
 }
 
 }  // namespace primap::detail
