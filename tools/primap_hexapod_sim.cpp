@@ -75,6 +75,7 @@ struct Options {
   double pause_for_s = 0.0;
   double pause_grace_ms = 20.0;
   double settle_s = 0.5;
+  double csv_max_s = 120.0;  ///< rows kept in memory for --csv (written at exit)
   double disturbance_n = -1.0;   ///< < 0: plant default
   double psd_noise_urad = -1.0;  ///< < 0: plant default
   int priority = 0;
@@ -94,7 +95,9 @@ void print_help() {
       "  --lcm-url URL           LCM provider (default udpm://239.255.76.67:7667?ttl=0)\n"
       "  --duration S            run S seconds, then exit as on SIGTERM (default: until a signal)\n"
       "  --summary-json FILE     write the exit summary as one JSON document\n"
-      "  --csv FILE              time series (one row per tick, from the first command on)\n"
+      "  --csv FILE              time series (one row per tick, from the first command on),\n"
+      "                          kept in memory and written at exit (no file I/O in the loop)\n"
+      "  --csv-max-s S           at most S seconds of rows (default 120, or --duration if shorter)\n"
       "  --rate HZ               plant and sensor rate (default 2000)\n"
       "  --psd-channel CH        PSD channel (default PRIMAP_PSD)\n"
       "  --status-channel CH     daemon status channel, source of the command (default PRIMAP_STATUS)\n"
@@ -138,6 +141,8 @@ Options parse_options(int argc, char** argv) {
       o.summary_json = next();
     } else if (a == "--csv") {
       o.csv = next();
+    } else if (a == "--csv-max-s") {
+      o.csv_max_s = parse_double(a, next(), 0.0, 3600.0, "seconds in [0, 3600]");
     } else if (a == "--rate") {
       o.rate_hz = parse_double(a, next(), 10.0, 20000.0, "a rate in [10, 20000] Hz");
     } else if (a == "--psd-channel") {
@@ -253,8 +258,10 @@ class Simulator {
       csv_ = std::fopen(o.csv.c_str(), "w");
       if (csv_ == nullptr) throw std::runtime_error(o.csv + ": cannot open for writing: " + std::strerror(errno));
       std::setvbuf(csv_, nullptr, _IOFBF, 1 << 16);
-      std::fprintf(csv_,
-                   "t,alpha_d,beta_d,alpha,beta,alpha_true,beta_true,u1,u2,u3,u4,u5,u6,psd_published\n");
+      // All rows are reserved now (no allocation and no file I/O in the loop: a write() to a
+      // slow disk would stall the rig's clock).
+      const double keep_s = o.duration_s >= 0.0 ? std::min(o.duration_s + 1.0, o.csv_max_s) : o.csv_max_s;
+      csv_rows_.reserve(static_cast<std::size_t>(keep_s * o.rate_hz) + 16);
     }
   }
 
@@ -318,7 +325,7 @@ class Simulator {
 
  private:
   static constexpr std::size_t kRing = 8192;           ///< ticks kept for command matching (4 s at 2 kHz)
-  static constexpr std::int64_t kCsvDelay = 4096;      ///< a tick's CSV row is written this many ticks later
+  static constexpr std::int64_t kCsvDelay = 4096;      ///< a tick's CSV row is taken this many ticks later
 
   static primap::PlantParameters plant_parameters(const Options& o) {
     primap::PlantParameters p;
@@ -351,7 +358,7 @@ class Simulator {
 
   /// Fresh ring slot for tick k (writing out the CSV row of an old tick first).
   TickRecord& record(std::int64_t k, std::int64_t t_ns) {
-    if (csv_ != nullptr && k >= kCsvDelay) write_csv_row(ring_[static_cast<std::size_t>(k - kCsvDelay) % kRing]);
+    if (csv_ != nullptr && k >= kCsvDelay) keep_csv_row(ring_[static_cast<std::size_t>(k - kCsvDelay) % kRing]);
     TickRecord& r = ring_[static_cast<std::size_t>(k) % kRing];
     r = TickRecord{};
     r.tick = k;
@@ -454,6 +461,7 @@ class Simulator {
     const Phase ph = phase_of(t_s);
     overall_.add(alpha_d, beta_d, r->alpha_true, r->beta_true, r->alpha_meas, r->beta_meas);
     if (ph == Phase::before_pause) before_.add(alpha_d, beta_d, r->alpha_true, r->beta_true, r->alpha_meas, r->beta_meas);
+    if (ph == Phase::pause) during_.add(alpha_d, beta_d, r->alpha_true, r->beta_true, r->alpha_meas, r->beta_meas);
     if (ph == Phase::after_pause) after_.add(alpha_d, beta_d, r->alpha_true, r->beta_true, r->alpha_meas, r->beta_meas);
     ++commands_matched_;
   }
@@ -484,8 +492,17 @@ class Simulator {
     max_dl_ = std::max(max_dl_, plant_.strut_displacements().cwiseAbs().maxCoeff());
   }
 
-  void write_csv_row(const TickRecord& r) {
+  /// Keeps a finished tick for the CSV (capacity reserved up front; beyond it rows are counted).
+  void keep_csv_row(const TickRecord& r) noexcept {
     if (r.tick < 0 || first_command_tick_ < 0 || r.tick < first_command_tick_) return;
+    if (csv_rows_.size() < csv_rows_.capacity()) {
+      csv_rows_.push_back(r);
+    } else {
+      ++csv_rows_dropped_;
+    }
+  }
+
+  void write_csv_row(const TickRecord& r) const {
     const double t = static_cast<double>(r.tick) / opt_.rate_hz;
     if (r.has_command) {
       std::fprintf(csv_, "%.6f,%.9e,%.9e,", t, r.alpha_d, r.beta_d);
@@ -500,9 +517,15 @@ class Simulator {
   void flush_csv_all() {
     if (csv_ == nullptr) return;
     for (std::int64_t k = std::max<std::int64_t>(0, ticks_ - kCsvDelay); k < ticks_; ++k) {
-      if (TickRecord* r = slot(k)) write_csv_row(*r);
+      if (TickRecord* r = slot(k)) keep_csv_row(*r);
     }
-    std::fflush(csv_);
+    std::fprintf(csv_, "t,alpha_d,beta_d,alpha,beta,alpha_true,beta_true,u1,u2,u3,u4,u5,u6,psd_published\n");
+    for (const TickRecord& r : csv_rows_) write_csv_row(r);
+    if (std::fflush(csv_) != 0) throw std::runtime_error(opt_.csv + ": write failed");
+    if (csv_rows_dropped_ > 0) {
+      std::fprintf(stderr, "primap-hexapod-sim: --csv kept the first %zu rows (%.0f s), %llu later rows dropped (--csv-max-s)\n",
+                   csv_rows_.size(), opt_.csv_max_s, ull(csv_rows_dropped_));
+    }
   }
 
   void summary(JsonWriter& j) const {
@@ -592,6 +615,7 @@ class Simulator {
     j.value("measured_alpha_rms_urad", overall_.alpha_meas.rms());
     j.value("measured_beta_rms_urad", overall_.beta_meas.rms());
     before_.to_json(j, "before_pause");
+    during_.to_json(j, "during_pause");
     after_.to_json(j, "after_pause");
     j.end_object();
     j.end_object();
@@ -647,6 +671,8 @@ class Simulator {
   lcm::LCM lcm_;
   std::FILE* csv_ = nullptr;
   std::vector<TickRecord> ring_;
+  std::vector<TickRecord> csv_rows_;
+  std::uint64_t csv_rows_dropped_ = 0;
   std::int64_t t0_ns_ = 0;
   std::int64_t ticks_ = 0;
   std::int64_t psd_seq_ = 0;
@@ -662,7 +688,7 @@ class Simulator {
   double wake_sum_us_ = 0.0;
   std::array<Rms, 6> strut_input_{};
   double max_dl_ = 0.0;
-  TrackingStats overall_, before_, after_;
+  TrackingStats overall_, before_, during_, after_;
 };
 
 void setup_realtime(const Options& o) {

@@ -9,3 +9,36 @@ endif()
 
 primap_add_gtest(test_sim_amplifiers SOURCES test_sim_amplifiers.cpp LABELS unit LIBS primap_bus GTest::gmock)
 target_include_directories(test_sim_amplifiers PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+
+# Closed-loop tests: shell scripts (tests/integration/lib.sh) driving the installed-name binaries.
+# Each runs inside tests/run_in_netns.sh (a fresh network namespace with lo and the LCM multicast
+# route, else the host loopback with per-run ports). RESOURCE_LOCK primap_rt: two real-time loop
+# pairs at 2 kHz would share the 2-core host and measure each other's latency instead of the loop.
+# A missing program (e.g. primap-experiment not built) is passed as "" and the test fails naming it.
+set(primap_it_wrap ${PROJECT_SOURCE_DIR}/tests/run_in_netns.sh)
+set(primap_it_daemon "$<$<TARGET_EXISTS:primap-rt-loop>:$<TARGET_FILE:primap-rt-loop>>")
+set(primap_it_experiment "$<$<TARGET_EXISTS:primap-experiment>:$<TARGET_FILE:primap-experiment>>")
+set(primap_it_sim $<TARGET_FILE:primap_hexapod_sim>)
+set(primap_it_dump $<TARGET_FILE:primap_bus_dump>)
+
+add_test(NAME integration_closed_loop_udp
+  COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/closed_loop_udp.sh
+    --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --experiment "${primap_it_experiment}"
+    --out ${CMAKE_CURRENT_BINARY_DIR}/closed_loop_udp)
+add_test(NAME integration_stale_psd_udp
+  COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/stale_psd_udp.sh
+    --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --out ${CMAKE_CURRENT_BINARY_DIR}/stale_psd_udp)
+add_test(NAME integration_sigterm_zero_udp
+  COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/sigterm_zero_udp.sh
+    --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --dump ${primap_it_dump}
+    --out ${CMAKE_CURRENT_BINARY_DIR}/sigterm_zero_udp)
+set_tests_properties(integration_closed_loop_udp integration_stale_psd_udp integration_sigterm_zero_udp
+  PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK primap_rt)
+
+# The same closed loop over socketcan:vcan0 (tests/vcan/closed_loop.sh): natively where
+# tools/microvm/have-native-vcan.sh succeeds, else in the qemu microVM. Runs in .ci/run.
+add_test(NAME vcan_closed_loop
+  COMMAND ${PROJECT_SOURCE_DIR}/tests/vcan/closed_loop.sh
+    --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --dump ${primap_it_dump}
+    --out ${CMAKE_CURRENT_BINARY_DIR}/vcan_closed_loop)
+set_tests_properties(vcan_closed_loop PROPERTIES LABELS vcan TIMEOUT 300 RESOURCE_LOCK "primap_vm;primap_rt")

@@ -1,0 +1,133 @@
+# Shared helpers of the closed-loop tests (sourced by tests/integration/*.sh and tests/vcan/closed_loop*.sh).
+# The caller sets TEST (its name) and OUT (its output directory) before sourcing.
+#
+#   parse_common_args "$@"   --daemon BIN --sim BIN [--dump BIN] [--experiment BIN] --out DIR
+#   pick_ports               BUS_PORT / LCM_URL unique per run (safe without a network namespace)
+#   start NAME CMD...        runs CMD in the background, output in $OUT/NAME.log, pid in PID_NAME
+#   stop NAME [SIG]          sends SIG (TERM) to that pid, waits, sets RC_NAME
+#   wait_exit NAME SECONDS   waits for the process to end by itself (fails after SECONDS)
+#   pycheck FILE...          runs the Python checks on stdin with the JSON files loaded as j[0], j[1] ...
+# Every process started here is stopped on exit (by pid, never by name).
+set -euo pipefail
+
+fail() { echo "$TEST: FAIL: $*" >&2; exit 1; }
+note() { echo "$TEST: $*"; }
+
+DAEMON="" SIM="" DUMP="" EXPERIMENT=""
+parse_common_args() {
+  while [[ $# -gt 0 ]]; do
+    case $1 in
+      --daemon) DAEMON=$2; shift 2 ;;
+      --sim) SIM=$2; shift 2 ;;
+      --dump) DUMP=$2; shift 2 ;;
+      --experiment) EXPERIMENT=$2; shift 2 ;;
+      --out) OUT=$2; shift 2 ;;
+      *) fail "unknown argument '$1'" ;;
+    esac
+  done
+  [[ -n $DAEMON && -x $DAEMON ]] || fail "--daemon '$DAEMON' is not an executable (build primap-rt-loop)"
+  [[ -n $SIM && -x $SIM ]] || fail "--sim '$SIM' is not an executable (build primap_hexapod_sim)"
+  [[ -n ${OUT:-} ]] || fail "--out DIR is required"
+  rm -rf "$OUT"
+  mkdir -p "$OUT"
+}
+
+pick_ports() {
+  # Inside run_in_netns.sh's namespace nothing else listens; on the host loopback (no
+  # namespace) a per-run port keeps parallel runs apart.
+  local r=$(( ($$ + RANDOM) % 5000 ))
+  BUS_PORT=$((41000 + r))
+  LCM_URL="udpm://239.255.76.67:$((51000 + r))?ttl=0"
+  BUS="udp:$BUS_PORT"
+  note "PRIMAP_NETNS=${PRIMAP_NETNS:-unset} bus $BUS lcm $LCM_URL"
+}
+
+declare -A PIDS=()
+start() {
+  local name=$1
+  shift
+  "$@" >"$OUT/$name.log" 2>&1 &
+  PIDS[$name]=$!
+}
+
+stop() {
+  local name=$1 sig=${2:-TERM} pid=${PIDS[$1]:-}
+  [[ -n $pid ]] || return 0
+  kill -s "$sig" "$pid" 2>/dev/null || true
+  local rc=0
+  wait "$pid" || rc=$?
+  unset "PIDS[$name]"
+  printf -v "RC_$name" '%s' "$rc"
+}
+
+wait_exit() {
+  local name=$1 limit=$2 pid=${PIDS[$1]:-} t=0
+  [[ -n $pid ]] || fail "wait_exit: no process '$name'"
+  while kill -0 "$pid" 2>/dev/null; do
+    sleep 0.1
+    t=$((t + 1))
+    if ((t > limit * 10)); then
+      tail -n 20 "$OUT/$name.log" >&2 || true
+      fail "$name did not exit within $limit s"
+    fi
+  done
+  local rc=0
+  wait "$pid" || rc=$?
+  unset "PIDS[$name]"
+  printf -v "RC_$name" '%s' "$rc"
+}
+
+cleanup() {
+  local name
+  for name in "${!PIDS[@]}"; do
+    kill -s KILL "${PIDS[$name]}" 2>/dev/null || true
+  done
+}
+trap cleanup EXIT
+
+# Waits until FILE contains PATTERN (a process's ready line), at most SECONDS.
+wait_for_line() {
+  local file=$1 pattern=$2 limit=$3 t=0
+  until grep -q -- "$pattern" "$file" 2>/dev/null; do
+    sleep 0.05
+    t=$((t + 1))
+    ((t < limit * 20)) || fail "no '$pattern' in $file after $limit s: $(tail -n 5 "$file" 2>/dev/null)"
+  done
+}
+
+show_logs() {
+  local f
+  for f in "$OUT"/*.log; do
+    echo "---- $f (tail)" >&2
+    tail -n 25 "$f" >&2 || true
+  done
+}
+
+# pycheck FILE... <<'PY'  -- Python with j = [parsed FILE, ...], check(cond, message), figure(text).
+# Exits non-zero (after printing every failed check) if any check failed.
+pycheck() {
+  local code
+  code=$(cat)
+  TEST_NAME=$TEST python3 - "$@" <<PY
+import json, math, os, sys
+test = os.environ["TEST_NAME"]
+j = []
+for p in sys.argv[1:]:
+    try:
+        j.append(json.load(open(p)))
+    except Exception as e:
+        print(f"{test}: FAIL: cannot read JSON {p}: {e}", file=sys.stderr)
+        sys.exit(1)
+failed = []
+def check(cond, msg):
+    print(f"{test}: {'ok' if cond else 'FAIL'}: {msg}", file=sys.stdout if cond else sys.stderr)
+    if not cond:
+        failed.append(msg)
+def figure(msg):
+    print(f"{test}: figure: {msg}")
+def num(x):
+    return x if isinstance(x, (int, float)) and x is not None and math.isfinite(x) else float("nan")
+$code
+sys.exit(1 if failed else 0)
+PY
+}
