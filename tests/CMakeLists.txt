@@ -44,4 +44,15 @@ if(TARGET primap_rt_daemon)  # primap-rt-loop's configuration and statistics (sr
   primap_add_gtest(test_rt_config SOURCES test_rt_config.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
   primap_add_gtest(test_rt_stats SOURCES test_rt_stats.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
 endif()
+if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-write syscalls in the RT thread
+  set(primap_rt_timing_sim)
+  if(TARGET primap_hexapod_sim)  # closed loop, so the controller path is what gets traced
+    set(primap_rt_timing_sim --sim $<TARGET_FILE:primap_hexapod_sim>)
+  endif()
+  add_test(NAME rt_timing
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_in_netns.sh ${CMAKE_CURRENT_SOURCE_DIR}/rt_timing/rt_timing_test.sh
+                   --daemon $<TARGET_FILE:primap-rt-loop> ${primap_rt_timing_sim}
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/rt_timing)
+  set_tests_properties(rt_timing PROPERTIES LABELS timing TIMEOUT 120 RUN_SERIAL TRUE)
+endif()
 # --- packaging ---

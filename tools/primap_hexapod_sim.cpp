@@ -100,7 +100,8 @@ void print_help() {
       "  --csv-max-s S           at most S seconds of rows (default 120, or --duration if shorter)\n"
       "  --rate HZ               plant and sensor rate (default 2000)\n"
       "  --psd-channel CH        PSD channel (default PRIMAP_PSD)\n"
-      "  --status-channel CH     daemon status channel, source of the command (default PRIMAP_STATUS)\n"
+      "  --status-channel CH     daemon status channel, source of the command (default PRIMAP_STATUS);\n"
+      "                          'none': do not listen (no tracking figures; saves CPU under emulation)\n"
       "  --command-channel CH    take the command from pointing_command_t on CH instead\n"
       "  --watchdog-ms MS        amplifier command watchdog (default 5 = 10 cycles at 2 kHz)\n"
       "  --seed N                plant noise and disturbance seed (default 1)\n"
@@ -248,10 +249,12 @@ class Simulator {
         bus_(primap::open_bus(o.bus)),
         lcm_(o.lcm_url) {
     if (!lcm_.good()) throw std::runtime_error("LCM: cannot open provider '" + o.lcm_url + "'");
-    if (o.command_channel.empty()) {
+    if (!o.command_channel.empty()) {
+      lcm_.subscribe(o.command_channel, &Simulator::on_command, this);
+    } else if (o.status_channel != "none") {
       lcm_.subscribe(o.status_channel, &Simulator::on_status, this);
     } else {
-      lcm_.subscribe(o.command_channel, &Simulator::on_command, this);
+      listening_ = false;  // LCM opens no receive socket without a subscription
     }
     ring_.resize(kRing);
     if (!o.csv.empty()) {
@@ -431,6 +434,7 @@ class Simulator {
   }
 
   void drain_lcm() {
+    if (!listening_) return;
     for (int n = 0; n < 64; ++n) {
       if (lcm_.handleTimeout(0) <= 0) break;
     }
@@ -670,6 +674,7 @@ class Simulator {
   std::unique_ptr<primap::Bus> bus_;
   lcm::LCM lcm_;
   std::FILE* csv_ = nullptr;
+  bool listening_ = true;
   std::vector<TickRecord> ring_;
   std::vector<TickRecord> csv_rows_;
   std::uint64_t csv_rows_dropped_ = 0;

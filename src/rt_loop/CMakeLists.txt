@@ -63,3 +63,9 @@ add_library(primap_rt_daemon STATIC
 target_include_directories(primap_rt_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(primap_rt_daemon PUBLIC primap::primap primap_bus primap_rt_messages Threads::Threads
   PRIVATE primap_warnings)
+add_executable(primap-rt-loop
+  ${CMAKE_CURRENT_SOURCE_DIR}/primap_rt_loop.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/controller_setup.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/alloc_probe.cpp)
+target_link_libraries(primap-rt-loop PRIVATE primap_rt_daemon primap_bus primap_rt_messages primap_warnings)
+install(TARGETS primap-rt-loop)

@@ -133,6 +133,16 @@ std::string format_summary_json(const RunSummary& s) {
         .u64("samples", l.compute_ns.count());
     j.raw("compute_time_us", c.done("  "));
   }
+  {
+    Json c("    ");
+    c.dbl("p50", us(l.cycle_ns.percentile(50.0)))
+        .dbl("p99", us(l.cycle_ns.percentile(99.0)))
+        .dbl("max", us(l.cycle_ns.max()))
+        .dbl("avg", l.cycle_ns.mean() / 1000.0)
+        .dbl("min", us(l.cycle_ns.min()))
+        .u64("samples", l.cycle_ns.count());
+    j.raw("cycle_time_us", c.done("  "));
+  }
   j.dbl("alpha_rms_urad", l.alpha_error_rad.rms() * 1e6, "%.4f");
   j.dbl("beta_rms_urad", l.beta_error_rad.rms() * 1e6, "%.4f");
   j.raw("strut_input_rms_pct",
@@ -274,8 +284,11 @@ std::string format_summary_text(const RunSummary& s) {
        us(l.wake_latency_ns.min()), l.wake_latency_ns.mean() / 1000.0, us(l.wake_latency_ns.max()),
        us(l.wake_latency_ns.percentile(99.0)),
        static_cast<unsigned long long>(l.wake_latency_ns.count()));
-  line("  compute time:     p50 %.1f us, p99 %.1f us, max %.1f us\n",
-       us(l.compute_ns.percentile(50.0)), us(l.compute_ns.percentile(99.0)), us(l.compute_ns.max()));
+  line("  compute time:     p50 %.1f us, p99 %.1f us, max %.1f us (controller step, %llu cycles)\n",
+       us(l.compute_ns.percentile(50.0)), us(l.compute_ns.percentile(99.0)), us(l.compute_ns.max()),
+       static_cast<unsigned long long>(l.compute_ns.count()));
+  line("  cycle time:       p50 %.1f us, p99 %.1f us, max %.1f us (wake-up to bus write done)\n",
+       us(l.cycle_ns.percentile(50.0)), us(l.cycle_ns.percentile(99.0)), us(l.cycle_ns.max()));
   line("  tracking RMS:     alpha %.3f urad, beta %.3f urad (%lld samples)\n",
        l.alpha_error_rad.rms() * 1e6, l.beta_error_rad.rms() * 1e6,
        static_cast<long long>(l.fresh_samples));

@@ -28,7 +28,8 @@ inline constexpr std::int64_t kComputeTimeBinNs = 100;
 /// Counters and distributions accumulated by the real-time thread.
 struct LoopStats {
   WakeLatencyHistogram wake_latency_ns{kWakeLatencyBinNs};  ///< [ns] wake-up minus deadline, after warm-up
-  ComputeTimeHistogram compute_ns{kComputeTimeBinNs};       ///< [ns] wake-up to bus write done, after warm-up
+  ComputeTimeHistogram compute_ns{kComputeTimeBinNs};       ///< [ns] PointingController::step, closed-loop cycles after warm-up
+  ComputeTimeHistogram cycle_ns{kComputeTimeBinNs};         ///< [ns] wake-up to bus write done, every cycle after warm-up
   std::int64_t cycles = 0;              ///< loop iterations (including warm-up and shutdown frames)
   std::int64_t warmup_cycles = 0;       ///< of which warm-up
   std::int64_t overruns = 0;            ///< deadlines missed and skipped (cyclictest semantics)
@@ -118,8 +119,9 @@ std::string format_summary_text(const RunSummary& s);
 
 /// One JSON document with at least the keys of issue 4 section 5b: cycles, overruns,
 /// stale_samples, write_errors, wake_latency_us {min, avg, max, p99}, compute_time_us
-/// {p50, p99, max}, alpha_rms_urad, beta_rms_urad, strut_input_rms_pct [6]; plus the
-/// histogram, the other counters and the environment. Precondition as format_summary_text.
+/// {p50, p99, max} (the controller's step), alpha_rms_urad, beta_rms_urad,
+/// strut_input_rms_pct [6]; plus cycle_time_us (wake-up to bus write done), the histogram, the
+/// other counters and the environment. Precondition as format_summary_text.
 std::string format_summary_json(const RunSummary& s);
 
 /// Escapes `text` as the contents of a JSON string (quotes, backslash, control characters).

@@ -24,16 +24,22 @@ pick_ports
 
 spiral_s=8
 rate=2000
+# The daemon's PSD age limit: 5 ms (10 cycles) instead of the default 2 ms. On a loaded 2-core
+# host (parallel builds, other ctest jobs) a 2-3 ms scheduling hiccup of either process makes a
+# sample look stale; the daemon then drops to zero current and restarts its compensators, and
+# each such event costs a ~0.3 s transient that would swamp what this test measures. Stale
+# handling itself is integration_stale_psd_udp's subject, with the default limit.
+stale_us=5000
 
 # Offline reference: the same plant model and spiral, simulated without any bus or clock.
-"$EXPERIMENT" --json --duration "$spiral_s" >"$OUT/offline.json" 2>"$OUT/offline.log" ||
-  fail "primap-experiment --json --duration $spiral_s failed: $(tail -n 5 "$OUT/offline.log")"
+"$EXPERIMENT" --json --spiral-duration "$spiral_s" >"$OUT/offline.json" 2>"$OUT/offline.log" ||
+  fail "primap-experiment --json --spiral-duration $spiral_s failed: $(tail -n 5 "$OUT/offline.log")"
 
 start sim "$SIM" --bus "$BUS" --lcm-url "$LCM_URL" --rate "$rate" --priority 70 \
   --summary-json "$OUT/sim.json" --csv "$OUT/sim.csv"
 sleep 0.3
 start daemon "$DAEMON" --bus "$BUS" --lcm-url "$LCM_URL" --rate "$rate" --weights "$weights" \
-  --command spiral --spiral-duration-s "$spiral_s" --duration "$spiral_s" --allow-degraded \
+  --command spiral --spiral-duration-s "$spiral_s" --duration "$spiral_s" --allow-degraded --stale-after-us "$stale_us" \
   --summary-json "$OUT/daemon.json"
 wait_exit daemon $((spiral_s + 20))
 sleep 0.3  # the simulator takes the daemon's last frames and its watchdog expires
@@ -53,6 +59,7 @@ for axis in ("alpha", "beta"):
     got, want = num(daemon[axis + "_rms_urad"]), num(ref[axis + "_rms_urad"])
     figure(f"{axis} RMS tracking error: closed loop over the bus {got:.3f} urad, offline {want:.3f} urad (ratio {got / want:.2f})")
     check(got <= 2.0 * want, f"{axis} RMS {got:.3f} urad within 2x of the offline {want:.3f} urad")
+figure(f"daemon: {daemon['stale_samples']} stale cycles, {daemon['resumes']} resumes, {daemon['overruns']} overruns")
 cycles = daemon["cycles"]
 check(cycles >= 0.95 * rate * $spiral_s, f"daemon ran {cycles} cycles (>= 95% of {rate * $spiral_s})")
 check(sim["commands_applied"] >= 0.95 * cycles, f"simulator latched {sim['commands_applied']} commands of {cycles} cycles")

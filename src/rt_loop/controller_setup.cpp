@@ -1,0 +1,38 @@
+/// \file controller_setup.cpp
+/// See controller_setup.hpp.
+
+#include "controller_setup.hpp"
+
+#include <cstdio>
+#include <string>
+
+#include "primap/design.hpp"
+#include "primap/sim/plant.hpp"
+
+namespace primap {
+namespace rt {
+
+std::unique_ptr<PointingController> make_pointing_controller(const DaemonConfig& cfg) {
+  // The compensators are designed for the rig model's plant (the simulator runs the same
+  // model); only the loop rate comes from the daemon's configuration.
+  // Errors are re-thrown naming the daemon's keys that fed the design.
+  try {
+    PlantParameters plant;
+    plant.loop_rate_hz = cfg.rate_hz;
+    const PointingLoop loop = design_pointing_loop(plant);
+    ControllerParameters params = loop.controller;
+    Eigen::Matrix<double, 6, 1> w;
+    for (int i = 0; i < 6; ++i) w(i) = cfg.weights[static_cast<std::size_t>(i)];
+    params.joint_weight = w.asDiagonal();
+    return std::make_unique<PointingController>(params, loop.g_alpha, loop.g_beta);
+  } catch (const invalid_argument& e) {
+    char rate[32];
+    std::snprintf(rate, sizeof rate, "%.9g", cfg.rate_hz);
+    throw invalid_argument(std::string("--rate = '") + rate + "', --weights = '" + cfg.weights_name +
+                           "', --compensator = '" + cfg.compensator +
+                           "': no pointing controller for this configuration: " + e.what());
+  }
+}
+
+}  // namespace rt
+}  // namespace primap
