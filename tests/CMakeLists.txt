@@ -22,6 +22,11 @@ primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::g
 primap_add_gtest(test_plant SOURCES test_plant.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_controller SOURCES test_controller.cpp LABELS unit LIBS GTest::gmock)
 primap_add_gtest(test_loop_design SOURCES test_loop_design.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_experiment SOURCES test_experiment.cpp LABELS unit LIBS GTest::gmock)
+if(TARGET primap-experiment)  # tools/ is added before tests/: also test the program itself
+  target_compile_definitions(test_experiment PRIVATE PRIMAP_EXPERIMENT_EXE="$<TARGET_FILE:primap-experiment>")
+  add_dependencies(test_experiment primap-experiment)
+endif()
 # --- rt_loop infrastructure and daemon (issue 4) ---
 add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels unit, integration, vcan)
 add_subdirectory(vcan)  # real vcan bus in a qemu microVM (tools/microvm), ctest label vcan

@@ -229,9 +229,9 @@ TEST(DefaultDesign, OtherLoopRatesStayStableWithMargins) {
   for (double fs : {1000.0, 4000.0}) {
     PlantParameters p;
     p.loop_rate_hz = fs;
-    PointingLoopDesign d;
-    d.rolloff_hz = std::min(d.rolloff_hz, 0.35 * fs);  // keep the roll-off below Nyquist
-    const PointingLoop loop = primap::design_pointing_loop(p, d);
+    // The one-argument overload lowers the roll-off to 0.35 fs at 1 kHz (below Nyquist).
+    const PointingLoop loop = primap::design_pointing_loop(p);
+    EXPECT_EQ(loop.design.rolloff_hz, fs < 2000.0 ? 350.0 : 500.0);
     const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
     EXPECT_NEAR(a.alpha.crossover_hz, 30.0, 0.01) << fs;
     // At 1 kHz the sample of delay costs twice the phase (10.8 deg at 30 Hz instead of 5.4).

@@ -1,6 +1,20 @@
 # Example and experiment programs.
 # --- examples (issue 2) ---
 # --- experiment (issue 3) ---
+add_executable(primap-experiment primap_experiment.cpp)
+target_link_libraries(primap-experiment PRIVATE primap::primap primap_warnings)
+install(TARGETS primap-experiment)
+# `cmake --build BUILD --target figure4`: runs the experiment and regenerates docs/figure4.png.
+# Debian's /usr/bin/python3 first: it has python3-matplotlib (a pyenv python3 on PATH may not).
+find_program(PRIMAP_PLOT_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT PRIMAP_PLOT_PYTHON)
+  find_program(PRIMAP_PLOT_PYTHON NAMES python3)
+endif()
+add_custom_target(figure4
+  COMMAND primap-experiment --csv ${CMAKE_CURRENT_BINARY_DIR}/figure4
+  COMMAND ${PRIMAP_PLOT_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/plot_figure4.py
+          ${CMAKE_CURRENT_BINARY_DIR}/figure4 ${PROJECT_SOURCE_DIR}/docs/figure4.png
+  USES_TERMINAL VERBATIM)
 # --- hexapod bus simulator (issue 4) ---
 # primap-hexapod-sim (the rig on the amplifier bus) and primap-bus-dump (a listening node, like
 # candump). They link primap_bus and primap_rt_messages from src/rt_loop, which the top level adds

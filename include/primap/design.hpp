@@ -211,12 +211,23 @@ inline ContinuousDesign pointing_compensator_shape(const PointingLoopDesign& d, 
   return g;
 }
 
+/// The default design parameters for a loop rate fs [Hz]: PointingLoopDesign{} with the roll-off
+/// lowered to 0.35 fs when 500 Hz would be too close to (or above) Nyquist, so that the default
+/// design exists for any rate above about 200 Hz (the margins shrink at low rates: at 1 kHz the
+/// phase margin is about 34 deg).
+inline PointingLoopDesign pointing_loop_design_for(double loop_rate_hz) noexcept {
+  PointingLoopDesign d;
+  if (std::isfinite(loop_rate_hz) && d.rolloff_hz > 0.35 * loop_rate_hz) d.rolloff_hz = 0.35 * loop_rate_hz;
+  return d;
+}
+
 /// Designs G_alpha and G_beta for `plant` (file comment) with the Wa mapping and returns them
 /// with the matching controller parameters. Output limits (anti-windup): per axis, the pure tilt
 /// that takes the most loaded strut to the DAC's full-scale displacement F_fs / k under Wa.
-/// Throws primap::invalid_argument on bad plant or design parameters.
+/// Throws primap::invalid_argument on bad plant or design parameters (strict: a roll-off at or
+/// above Nyquist is an error here; see the one-argument overload).
 inline PointingLoop design_pointing_loop(const PlantParameters& plant_parameters,
-                                         const PointingLoopDesign& d = PointingLoopDesign{}) {
+                                         const PointingLoopDesign& d) {
   const HexapodPlant plant(plant_parameters);
   const double fs = plant_parameters.loop_rate_hz;
   PointingLoop loop;
@@ -243,6 +254,12 @@ inline PointingLoop design_pointing_loop(const PlantParameters& plant_parameters
     (axis == 0 ? loop.g_alpha : loop.g_beta) = c;
   }
   return loop;
+}
+
+/// The default design at the plant's loop rate: design_pointing_loop(p,
+/// pointing_loop_design_for(p.loop_rate_hz)). At 2 kHz this is exactly PointingLoopDesign{}.
+inline PointingLoop design_pointing_loop(const PlantParameters& plant_parameters) {
+  return design_pointing_loop(plant_parameters, pointing_loop_design_for(plant_parameters.loop_rate_hz));
 }
 
 /// Margins of a SISO loop from its response `open_loop(f_hz)` on [f_min, f_max] [Hz], scanned

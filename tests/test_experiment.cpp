@@ -1,0 +1,278 @@
+// The paper's experiment on the simulated rig (issue 3, "What it must show"): the full 16 s
+// spiral for Wa, Wb, Wc through the library code, and the primap-experiment tool's interface.
+// Summary figures are recomputed here from the recorded time series (independent of the
+// runner's own accumulation).
+
+#include "primap/sim/experiment.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+using primap::ExperimentConfig;
+using primap::ExperimentSample;
+using primap::WeightingResult;
+using testing::HasSubstr;
+
+/// One full run of the three weightings with the defaults, shared by the tests below.
+const std::array<WeightingResult, 3>& default_run() {
+  static const std::array<WeightingResult, 3> r = primap::run_paper_experiment(ExperimentConfig{});
+  return r;
+}
+
+double odd_rms(const WeightingResult& r, int first) {  // struts first+1, first+3, first+5
+  double s = 0;
+  for (int i = first; i < 6; i += 2) s += r.strut_input_rms_pct[static_cast<std::size_t>(i)];
+  return s / 3;
+}
+
+TEST(PaperExperiment, TrackingErrorOfThePapersOrderAndAlmostIdentical) {
+  const auto& r = default_run();
+  double amin = 1e9, amax = 0, bmin = 1e9, bmax = 0;
+  for (const WeightingResult& w : r) {
+    std::printf("%s: alpha %.3f urad, beta %.3f urad (true: %.3f, %.3f)\n", w.name.c_str(),
+                w.alpha_rms_urad, w.beta_rms_urad, w.alpha_true_rms_urad, w.beta_true_rms_urad);
+    EXPECT_GE(w.alpha_rms_urad, 1.0) << w.name;
+    EXPECT_LE(w.alpha_rms_urad, 5.0) << w.name;
+    EXPECT_GE(w.beta_rms_urad, 1.0) << w.name;
+    EXPECT_LE(w.beta_rms_urad, 5.0) << w.name;
+    EXPECT_EQ(w.samples, 32000);
+    amin = std::min(amin, w.alpha_rms_urad);
+    amax = std::max(amax, w.alpha_rms_urad);
+    bmin = std::min(bmin, w.beta_rms_urad);
+    bmax = std::max(bmax, w.beta_rms_urad);
+  }
+  EXPECT_LE(amax, 1.2 * amin);
+  EXPECT_LE(bmax, 1.2 * bmin);
+}
+
+TEST(PaperExperiment, WeightingsMoveTheInputsBetweenStrutFamilies) {
+  const auto& r = default_run();
+  const WeightingResult &wa = r[0], &wb = r[1], &wc = r[2];
+  for (int i = 0; i < 6; i += 2) {
+    // Wb weights struts 1, 3, 5 twice: their inputs drop below Wa's ...
+    EXPECT_LT(wb.strut_input_rms_pct[i], wa.strut_input_rms_pct[i]) << "strut " << i + 1;
+    // ... and struts 2, 4, 6 pay for it (paper: "the price paid for this decrease").
+    EXPECT_GT(wb.strut_input_rms_pct[i + 1], wa.strut_input_rms_pct[i + 1]) << "strut " << i + 2;
+    // Wc weights struts 2, 4, 6: their inputs drop below Wb's.
+    EXPECT_LT(wc.strut_input_rms_pct[i + 1], wb.strut_input_rms_pct[i + 1]) << "strut " << i + 2;
+    EXPECT_GT(wc.strut_input_rms_pct[i], wb.strut_input_rms_pct[i]) << "strut " << i + 1;
+  }
+  std::printf("mean RMS input of struts 1,3,5 / 2,4,6 [%%]: Wa %.2f / %.2f, Wb %.2f / %.2f, "
+              "Wc %.2f / %.2f\n",
+              odd_rms(wa, 0), odd_rms(wa, 1), odd_rms(wb, 0), odd_rms(wb, 1), odd_rms(wc, 0),
+              odd_rms(wc, 1));
+}
+
+TEST(PaperExperiment, InsideTheStrokeAndNoSaturation) {
+  for (const WeightingResult& w : default_run()) {
+    EXPECT_LT(w.peak_stroke_fraction, 1.0) << w.name;
+    EXPECT_GT(w.peak_stroke_fraction, 0.05) << w.name;  // the spiral does move the struts
+    EXPECT_EQ(w.dac_saturated_samples, 0) << w.name;
+    EXPECT_EQ(w.stroke_limited_samples, 0) << w.name;
+    EXPECT_EQ(w.compensator_saturated_samples, 0) << w.name;
+    EXPECT_EQ(w.psd_clipped_samples, 0) << w.name;
+    for (double p : w.strut_input_peak_pct) EXPECT_LT(p, 100.0) << w.name;
+  }
+}
+
+TEST(PaperExperiment, SummaryMatchesTheRecordedTimeSeries) {
+  const ExperimentConfig cfg;
+  const primap::PointingLoop loop = primap::design_pointing_loop(cfg.plant, cfg.design);
+  const auto ws = primap::paper_weightings();
+  std::vector<ExperimentSample> rec;
+  const WeightingResult r =
+      primap::run_weighting(cfg, loop, ws[1], [&](const ExperimentSample& s) { rec.push_back(s); });
+  ASSERT_EQ(rec.size(), 32000u);
+  double ea = 0, eb = 0;
+  std::array<double, 6> in2{}, peak{}, dl{};
+  for (const ExperimentSample& s : rec) {
+    // The command is the model page's spiral, by its closed form.
+    const double tau = s.t_s / 16.0, ph = 2 * M_PI * 2 * tau;
+    ASSERT_NEAR(s.command.alpha, 500e-6 * tau * std::cos(ph), 1e-15);
+    ASSERT_NEAR(s.command.beta, 500e-6 * tau * std::sin(ph), 1e-15);
+    ea += std::pow(s.command.alpha - s.measured.alpha, 2);
+    eb += std::pow(s.command.beta - s.measured.beta, 2);
+    for (std::size_t i = 0; i < 6; ++i) {
+      const double pct = 100.0 * s.dac[i] / 32767.0;
+      in2[i] += pct * pct;
+      peak[i] = std::max(peak[i], std::abs(pct));
+      dl[i] = std::max(dl[i], std::abs(s.strut_displacement(static_cast<int>(i))));
+    }
+  }
+  const double n = static_cast<double>(rec.size());
+  EXPECT_NEAR(r.alpha_rms_urad, 1e6 * std::sqrt(ea / n), 1e-9);
+  EXPECT_NEAR(r.beta_rms_urad, 1e6 * std::sqrt(eb / n), 1e-9);
+  for (std::size_t i = 0; i < 6; ++i) {
+    EXPECT_NEAR(r.strut_input_rms_pct[i], std::sqrt(in2[i] / n), 1e-9);
+    EXPECT_EQ(r.strut_input_peak_pct[i], peak[i]);
+    EXPECT_EQ(r.strut_peak_displacement_m[i], dl[i]);
+  }
+  // Same weighting and seed as default_run(): deterministic.
+  EXPECT_EQ(r.alpha_rms_urad, default_run()[1].alpha_rms_urad);
+}
+
+TEST(PaperExperiment, ExactKinematicsAndOtherSeedsKeepTheProperties) {
+  ExperimentConfig cfg;
+  cfg.plant.exact_kinematics = true;
+  const auto exact = primap::run_paper_experiment(cfg);
+  for (std::size_t w = 0; w < 3; ++w) {
+    EXPECT_EQ(exact[w].kinematics_failures, 0);
+    // The paper's claim that J is constant over the workspace: the error changes by < 2 %.
+    EXPECT_NEAR(exact[w].alpha_rms_urad, default_run()[w].alpha_rms_urad,
+                0.02 * default_run()[w].alpha_rms_urad);
+    EXPECT_NEAR(exact[w].beta_rms_urad, default_run()[w].beta_rms_urad,
+                0.02 * default_run()[w].beta_rms_urad);
+  }
+  // Three separate noise realisations, like three separate experiments.
+  std::array<WeightingResult, 3> sep;
+  const primap::PointingLoop loop = primap::design_pointing_loop(cfg.plant, cfg.design);
+  for (std::size_t w = 0; w < 3; ++w) {
+    ExperimentConfig c;
+    c.plant.seed = 10 + w;
+    sep[w] = primap::run_weighting(c, loop, primap::paper_weightings()[w]);
+    EXPECT_GE(sep[w].alpha_rms_urad, 1.0);
+    EXPECT_LE(sep[w].beta_rms_urad, 5.0);
+  }
+  for (std::size_t a = 0; a < 3; ++a) {
+    for (std::size_t b = 0; b < 3; ++b) EXPECT_LE(sep[a].alpha_rms_urad, 1.2 * sep[b].alpha_rms_urad);
+  }
+  for (int i = 0; i < 6; i += 2) EXPECT_LT(sep[1].strut_input_rms_pct[i], sep[0].strut_input_rms_pct[i]);
+}
+
+TEST(PaperExperiment, ThreeWeightingsRunUnderFiveSeconds) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto r = primap::run_paper_experiment(ExperimentConfig{});
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("three 16 s weightings (with the loop design) in %.3f s\n", s);
+  RecordProperty("run_time_s", std::to_string(s));
+  EXPECT_LT(s, 5.0);
+  EXPECT_EQ(r[2].samples, 32000);
+}
+
+TEST(PaperExperiment, RejectsBadDuration) {
+  ExperimentConfig cfg;
+  cfg.duration_s = 0.0;
+  EXPECT_THROW(primap::run_paper_experiment(cfg), primap::invalid_argument);
+}
+
+#ifdef PRIMAP_EXPERIMENT_EXE
+struct ToolRun {
+  int status;
+  std::string out;
+};
+
+ToolRun run_tool(const std::string& args) {
+  const std::string cmd = std::string("'") + PRIMAP_EXPERIMENT_EXE + "' " + args + " 2>&1";
+  std::FILE* p = popen(cmd.c_str(), "r");
+  if (p == nullptr) return {-1, ""};
+  std::string out;
+  char buf[4096];
+  std::size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  const int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+/// The number after "key": inside the object that starts at "section":.
+double json_number(const std::string& doc, const std::string& section, const std::string& key,
+                   int index = -1) {
+  const std::size_t s = doc.find("\"" + section + "\":");
+  if (s == std::string::npos) return NAN;
+  std::size_t k = doc.find("\"" + key + "\":", s);
+  if (k == std::string::npos) return NAN;
+  k = doc.find(':', k) + 1;
+  if (index >= 0) {
+    k = doc.find('[', k) + 1;
+    for (int i = 0; i < index; ++i) k = doc.find(',', k) + 1;
+  }
+  return std::strtod(doc.c_str() + k, nullptr);
+}
+
+TEST(ExperimentTool, JsonMatchesTheLibraryRun) {
+  const ToolRun r = run_tool("--json --duration 4 --seed 5");
+  ASSERT_EQ(r.status, 0) << r.out;
+  ExperimentConfig cfg;
+  cfg.duration_s = 4.0;
+  cfg.plant.seed = 5;
+  const auto lib = primap::run_paper_experiment(cfg);
+  const char* names[3] = {"Wa", "Wb", "Wc"};
+  for (std::size_t w = 0; w < 3; ++w) {
+    EXPECT_NEAR(json_number(r.out, names[w], "alpha_rms_urad"), lib[w].alpha_rms_urad, 1e-6);
+    EXPECT_NEAR(json_number(r.out, names[w], "beta_rms_urad"), lib[w].beta_rms_urad, 1e-6);
+    for (int i = 0; i < 6; ++i) {
+      EXPECT_NEAR(json_number(r.out, names[w], "strut_input_rms_pct", i),
+                  lib[w].strut_input_rms_pct[static_cast<std::size_t>(i)], 1e-6);
+      EXPECT_NEAR(json_number(r.out, names[w], "strut_input_peak_pct", i),
+                  lib[w].strut_input_peak_pct[static_cast<std::size_t>(i)], 1e-6);
+    }
+  }
+  EXPECT_EQ(json_number(r.out, "parameters", "seed"), 5.0);
+  EXPECT_EQ(json_number(r.out, "parameters", "duration_s"), 4.0);
+  EXPECT_NEAR(json_number(r.out, "loop", "crossover_hz"), 30.0, 0.01);
+  // One document: it starts with '{' and ends with "}\n".
+  ASSERT_FALSE(r.out.empty());
+  EXPECT_EQ(r.out.front(), '{');
+  EXPECT_EQ(r.out.substr(r.out.size() - 2), "}\n");
+}
+
+TEST(ExperimentTool, TablePrintsThePapersValues) {
+  const ToolRun r = run_tool("--duration 2");
+  ASSERT_EQ(r.status, 0) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("(2.45)"));
+  EXPECT_THAT(r.out, HasSubstr("(3.27)"));
+  EXPECT_THAT(r.out, HasSubstr("| Wc |"));
+}
+
+TEST(ExperimentTool, CsvHasOneRowPerSample) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("primap_experiment_csv_" + std::to_string(::getpid()));
+  const ToolRun r = run_tool("--duration 0.5 --csv '" + dir.string() + "'");
+  ASSERT_EQ(r.status, 0) << r.out;
+  for (const char* w : {"Wa", "Wb", "Wc"}) {
+    std::ifstream f(dir / (std::string("figure4_") + w + ".csv"));
+    ASSERT_TRUE(f.good()) << w;
+    std::string line;
+    std::getline(f, line);
+    EXPECT_EQ(line,
+              "t_s,alpha_d_urad,beta_d_urad,alpha_urad,beta_urad,input1_pct,input2_pct,"
+              "input3_pct,input4_pct,input5_pct,input6_pct");
+    int rows = 0;
+    while (std::getline(f, line)) {
+      ++rows;
+      EXPECT_EQ(std::count(line.begin(), line.end(), ','), 10);
+    }
+    EXPECT_EQ(rows, 1000) << w;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST(ExperimentTool, BadOptionsExitWithStatusTwo) {
+  for (const char* args : {"--bogus", "--seed", "--seed x", "--rate -5", "--noise-urad nan",
+                           "--delay 9", "--duration 0"}) {
+    const ToolRun r = run_tool(args);
+    EXPECT_EQ(r.status, 2) << args << ": " << r.out;
+    EXPECT_THAT(r.out, HasSubstr("primap-experiment:")) << args;
+  }
+  EXPECT_THAT(run_tool("--bogus").out, HasSubstr("unknown option '--bogus'"));
+  const ToolRun help = run_tool("--help");
+  EXPECT_EQ(help.status, 0);
+  EXPECT_THAT(help.out, HasSubstr("--exact-kinematics"));
+}
+#endif
+
+}  // namespace
