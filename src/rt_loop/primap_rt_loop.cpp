@@ -85,6 +85,8 @@ struct Shared {
   SpscQueue<RtTelemetry, kTelemetryCapacity> telemetry;
   std::atomic<bool> stop_rt{false};
   std::atomic<bool> stop_aux{false};
+  /// The RT thread has written its last (zero-current) frame.
+  std::atomic<bool> rt_done{false};
   std::atomic<long> rt_tid{0};
   /// Receive-side rejections (PSD), for the telemetry's invalid_samples field.
   std::atomic<std::int64_t> rx_psd_rejected{0};
@@ -335,6 +337,7 @@ void* rt_main(void* arg) {
   st.rt_allocations = alloc_probe::this_thread_count();
   alloc_probe::disarm_this_thread();
   set_thread_name("primap-rt-done");
+  sh.rt_done.store(true, std::memory_order_release);
   return nullptr;
 }
 
@@ -442,7 +445,9 @@ void publish_main(lcm::LCM* lcm, const std::string channel, Shared* sh, std::FIL
 void status_main(Bus* bus, Shared* sh, AmplifierStats* st) {
   set_thread_name("primap-bus-rx");
   std::uint64_t packed = 0;
-  while (!sh->stop_aux.load(std::memory_order_relaxed)) {
+  // Until the daemon's last frame: what the amplifiers report after it (their watchdog firing
+  // once commands stop, by design) is not part of this run.
+  while (!sh->stop_aux.load(std::memory_order_relaxed) && !sh->rt_done.load(std::memory_order_acquire)) {
     if (!bus->wait_readable(20)) continue;
     CanFrame f;
     while (bus->read(f) == BusResult::ok) {

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # rt_timing: real-time properties of primap-rt-loop (issue 4 section 7, "Timing"), run by ctest
 # (label timing) inside tests/run_in_netns.sh (private network namespace: LCM udpm on lo, the UDP
-# fallback bus). Three runs of the daemon:
+# fallback bus). Runs of the daemon:
+#   0. permissions: without CAP_IPC_LOCK/CAP_SYS_NICE it refuses (exit 1), with --allow-degraded
+#      it runs and the summary says degraded (skipped unless root with setpriv);
 #   1. guard: --selftest-rt-alloc makes the real-time thread allocate once right after warm-up;
 #      the summary's rt_allocations_after_warmup must show it (the allocation probe fires);
 #   2. syscalls: strace attached to the real-time thread only (its TID from the summary line the
@@ -81,6 +83,30 @@ $(cat)
 sys.exit(1 if bad else 0)
 PY
 }
+
+# ---- 0. without the permissions it refuses, or runs degraded when allowed ----------------------
+if command -v setpriv >/dev/null && [[ $(id -u) == 0 ]]; then
+  note "run 0: without CAP_IPC_LOCK/CAP_SYS_NICE and with ulimit -l 64 KiB"
+  rc=0
+  (ulimit -l 64 && exec setpriv --bounding-set -sys_nice,-ipc_lock "$DAEMON" --bus "$BUS" \
+    --lcm-url "$LCM_URL" --duration 0.3) >"$OUT/refuse.log" 2>&1 || rc=$?
+  [[ $rc == 1 ]] && grep -q "refusing to run: mlockall(MCL_CURRENT|MCL_FUTURE) failed" "$OUT/refuse.log" &&
+    grep -q "or pass --allow-degraded" "$OUT/refuse.log" ||
+    { cat "$OUT/refuse.log"; fail "without permissions the daemon must refuse with exit 1 (got $rc)"; }
+  echo "  ok   refuses (exit 1): $(grep -o 'refusing to run: [^(]*' "$OUT/refuse.log")"
+  rc=0
+  (ulimit -l 64 && exec setpriv --bounding-set -sys_nice,-ipc_lock "$DAEMON" --bus "$BUS" \
+    --lcm-url "$LCM_URL" --duration 0.3 --allow-degraded --summary-json "$OUT/degraded.json") \
+    >"$OUT/degraded.log" 2>&1 || rc=$?
+  [[ $rc == 0 ]] || { cat "$OUT/degraded.log"; fail "--allow-degraded run exited $rc"; }
+  jcheck "$OUT/degraded.json" <<'PY'
+e = s["environment"]
+check(e["degraded"] and not e["memory_locked"] and not e["sched_fifo"] and len(e["degraded_reasons"]) == 2,
+      f"--allow-degraded runs and reports it: {e['degraded_reasons']}")
+PY
+else
+  note "run 0 skipped (needs root and setpriv to take the permissions away)"
+fi
 
 # ---- 1. the allocation guard fires ------------------------------------------------------------
 note "run 1: allocation guard (--selftest-rt-alloc)"
