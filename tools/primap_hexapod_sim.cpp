@@ -95,8 +95,9 @@ void print_help() {
       "  --lcm-url URL           LCM provider (default udpm://239.255.76.67:7667?ttl=0)\n"
       "  --duration S            run S seconds, then exit as on SIGTERM (default: until a signal)\n"
       "  --summary-json FILE     write the exit summary as one JSON document\n"
-      "  --csv FILE              time series (one row per tick, from the first command on),\n"
-      "                          kept in memory and written at exit (no file I/O in the loop)\n"
+      "  --csv FILE              time series, one row per tick whose command is known, in the\n"
+      "                          columns of primap-experiment --csv (tools/plot_figure4.py reads\n"
+      "                          them) plus the true pointing; kept in memory, written at exit\n"
       "  --csv-max-s S           at most S seconds of rows (default 120, or --duration if shorter)\n"
       "  --rate HZ               plant and sensor rate (default 2000)\n"
       "  --psd-channel CH        PSD channel (default PRIMAP_PSD)\n"
@@ -498,7 +499,7 @@ class Simulator {
 
   /// Keeps a finished tick for the CSV (capacity reserved up front; beyond it rows are counted).
   void keep_csv_row(const TickRecord& r) noexcept {
-    if (r.tick < 0 || first_command_tick_ < 0 || r.tick < first_command_tick_) return;
+    if (r.tick < 0 || !r.has_command) return;
     if (csv_rows_.size() < csv_rows_.capacity()) {
       csv_rows_.push_back(r);
     } else {
@@ -506,16 +507,15 @@ class Simulator {
     }
   }
 
-  void write_csv_row(const TickRecord& r) const {
-    const double t = static_cast<double>(r.tick) / opt_.rate_hz;
-    if (r.has_command) {
-      std::fprintf(csv_, "%.6f,%.9e,%.9e,", t, r.alpha_d, r.beta_d);
-    } else {
-      std::fprintf(csv_, "%.6f,,,", t);
-    }
-    std::fprintf(csv_, "%.9e,%.9e,%.9e,%.9e", r.alpha_meas, r.beta_meas, r.alpha_true, r.beta_true);
+  /// One CSV row: primap-experiment's columns (t_s from the first row, angles [urad], strut
+  /// inputs = 100 x driven counts / 32767 [percent]), then the true pointing and whether the
+  /// PSD sample of the tick was published.
+  void write_csv_row(const TickRecord& r, std::int64_t first_tick) const {
+    const double t = static_cast<double>(r.tick - first_tick) / opt_.rate_hz;
+    std::fprintf(csv_, "%.6f,%.4f,%.4f,%.4f,%.4f", t, r.alpha_d * kUrad, r.beta_d * kUrad, r.alpha_meas * kUrad,
+                 r.beta_meas * kUrad);
     for (std::int16_t v : r.drive) std::fprintf(csv_, ",%.4f", 100.0 * v / 32767.0);
-    std::fprintf(csv_, ",%d\n", r.published ? 1 : 0);
+    std::fprintf(csv_, ",%.4f,%.4f,%d\n", r.alpha_true * kUrad, r.beta_true * kUrad, r.published ? 1 : 0);
   }
 
   void flush_csv_all() {
@@ -523,8 +523,11 @@ class Simulator {
     for (std::int64_t k = std::max<std::int64_t>(0, ticks_ - kCsvDelay); k < ticks_; ++k) {
       if (TickRecord* r = slot(k)) keep_csv_row(*r);
     }
-    std::fprintf(csv_, "t,alpha_d,beta_d,alpha,beta,alpha_true,beta_true,u1,u2,u3,u4,u5,u6,psd_published\n");
-    for (const TickRecord& r : csv_rows_) write_csv_row(r);
+    std::fprintf(csv_,
+                 "t_s,alpha_d_urad,beta_d_urad,alpha_urad,beta_urad,input1_pct,input2_pct,input3_pct,input4_pct,"
+                 "input5_pct,input6_pct,alpha_true_urad,beta_true_urad,psd_published\n");
+    const std::int64_t first = csv_rows_.empty() ? 0 : csv_rows_.front().tick;
+    for (const TickRecord& r : csv_rows_) write_csv_row(r, first);
     if (std::fflush(csv_) != 0) throw std::runtime_error(opt_.csv + ": write failed");
     if (csv_rows_dropped_ > 0) {
       std::fprintf(stderr, "primap-hexapod-sim: --csv kept the first %zu rows (%.0f s), %llu later rows dropped (--csv-max-s)\n",
