@@ -1,7 +1,8 @@
 // Statistics of the daemon (src/rt_loop/stats.hpp, rt_thread.hpp next_deadline, summary.hpp):
 // histogram percentiles against a sorted-array nearest-rank reference, exact moments, RMS against
-// a direct computation, cyclictest's overrun arithmetic against a step-by-step loop, and the JSON
-// summary's contract keys.
+// a direct computation, cyclictest's overrun arithmetic against a step-by-step loop, the JSON
+// summary's contract keys; and the per-cycle decisions of rt_policy.hpp (stale samples, the packed
+// amplifier fault word, when a safe command clears faults) against their documented rules.
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -12,6 +13,7 @@
 #include <random>
 #include <vector>
 
+#include "rt_policy.hpp"
 #include "rt_thread.hpp"
 #include "stats.hpp"
 #include "summary.hpp"
@@ -236,6 +238,94 @@ TEST(Summary, JsonCarriesTheContractKeys) {
 TEST(Summary, JsonEscape) {
   EXPECT_EQ(primap::rt::json_escape("a\"b\\c\nd\te\x01"), "a\\\"b\\\\c\\nd\\te\\u0001");
   EXPECT_EQ(primap::rt::json_escape("plain"), "plain");
+}
+
+// ---- per-cycle policy (rt_policy.hpp) ----------------------------------------------------------
+
+primap::rt::PsdSample sample_at(std::int64_t utime_us, std::int64_t seq = 1) {
+  primap::rt::PsdSample s;
+  s.utime_us = utime_us;
+  s.seq = seq;
+  s.status = primap::rt::psd_status::valid;
+  return s;
+}
+
+TEST(CyclePolicy, StaleSampleBoundaries) {
+  using primap::rt::psd_sample_stale;
+  const std::int64_t now = 5000000, limit = 2000, future = 1000;
+  EXPECT_TRUE(psd_sample_stale(sample_at(now, -1), now, limit, future));  // none yet
+  EXPECT_FALSE(psd_sample_stale(sample_at(now), now, limit, future));
+  EXPECT_FALSE(psd_sample_stale(sample_at(now - limit), now, limit, future));  // exactly the limit
+  EXPECT_TRUE(psd_sample_stale(sample_at(now - limit - 1), now, limit, future));
+  EXPECT_FALSE(psd_sample_stale(sample_at(now + future), now, limit, future));
+  EXPECT_TRUE(psd_sample_stale(sample_at(now + future + 1), now, limit, future));
+  // No signed overflow at the extremes (a garbage timestamp is simply unusable).
+  EXPECT_TRUE(psd_sample_stale(sample_at(INT64_MIN), INT64_MAX, limit, future));
+  EXPECT_TRUE(psd_sample_stale(sample_at(INT64_MAX), INT64_MIN, limit, future));
+}
+
+primap::AmplifierStatus status_of(int index, primap::AmplifierState state, std::uint8_t faults) {
+  primap::AmplifierStatus s;
+  s.index = static_cast<std::uint8_t>(index);
+  s.state = state;
+  s.faults = faults;
+  return s;
+}
+
+TEST(CyclePolicy, PackedFaultWordFollowsStatusAndEmergencyFrames) {
+  using namespace primap;
+  using rt::amplifier_faults;
+  std::uint64_t w = 0;
+  w = rt::with_status(w, status_of(2, AmplifierState::faulted, kFaultOvercurrent | kWarningBadCommand));
+  EXPECT_EQ(amplifier_faults(w, 2), kFaultOvercurrent);  // the warning is not a latched fault
+  for (int i : {0, 1, 3, 4, 5}) EXPECT_EQ(amplifier_faults(w, i), 0) << i;
+  w = rt::with_status(w, status_of(5, AmplifierState::faulted, kFaultCommandTimeout));
+  EXPECT_EQ(amplifier_faults(w, 5), kFaultCommandTimeout);
+  w = rt::with_status(w, status_of(2, AmplifierState::disabled, 0));  // cleared
+  EXPECT_EQ(amplifier_faults(w, 2), 0);
+  EXPECT_EQ(amplifier_faults(w, 5), kFaultCommandTimeout);
+  EmergencyStop e;
+  e.source = static_cast<EmergencySource>(1 + 3);  // amplifier 3
+  e.reason = EmergencyReason::amplifier_fault;
+  e.faults = kFaultOvertemperature;
+  w = rt::with_emergency(w, e);
+  EXPECT_EQ(amplifier_faults(w, 3), kFaultOvertemperature);
+  EXPECT_EQ(w & rt::kHardStopBit, 0u);
+  w = rt::with_status(w, status_of(3, AmplifierState::disabled, 0));
+  EXPECT_EQ(amplifier_faults(w, 3), 0);
+  e.source = EmergencySource::operator_stop;
+  e.faults = 0;
+  w = rt::with_emergency(w, e);
+  EXPECT_NE(w & rt::kHardStopBit, 0u);
+  for (int i = 0; i < 6; ++i) w = rt::with_status(w, status_of(i, AmplifierState::disabled, 0));
+  EXPECT_EQ(w, rt::kHardStopBit);  // statuses never undo an operator stop
+  e.source = EmergencySource::controller;  // another controller on the bus
+  EXPECT_NE(rt::with_emergency(0, e) & rt::kHardStopBit, 0u);
+}
+
+TEST(CyclePolicy, WhenSafeCommandsClearFaults) {
+  using namespace primap;
+  using rt::safe_command_clears_faults;
+  auto word = [](std::initializer_list<std::pair<int, std::uint8_t>> faults) {
+    std::uint64_t w = 0;
+    for (auto [i, f] : faults) w |= static_cast<std::uint64_t>(f) << (8 * i);
+    return w;
+  };
+  // Before the loop first closes: clear anything (restart = reset), except after a hard stop.
+  EXPECT_TRUE(safe_command_clears_faults(0, false));
+  EXPECT_TRUE(safe_command_clears_faults(word({{1, kFaultOvercurrent}}), false));
+  EXPECT_FALSE(safe_command_clears_faults(rt::kHardStopBit, false));
+  // Afterwards: nothing to clear -> plain safe command.
+  EXPECT_FALSE(safe_command_clears_faults(0, true));
+  // A stall of the daemon: one watchdog, the others latched its emergency -> clear.
+  EXPECT_TRUE(safe_command_clears_faults(
+      word({{0, kFaultCommandTimeout}, {1, kFaultEmergency}, {2, kFaultEmergency | kFaultCommandTimeout}}), true));
+  // Any hard fault anywhere keeps everything latched.
+  for (std::uint8_t hard : {kFaultOvercurrent, kFaultOvertemperature, kFaultSupply}) {
+    EXPECT_FALSE(safe_command_clears_faults(word({{0, kFaultCommandTimeout}, {4, hard}}), true)) << int(hard);
+    EXPECT_FALSE(safe_command_clears_faults(word({{4, static_cast<std::uint8_t>(hard | kFaultEmergency)}}), true));
+  }
+  EXPECT_FALSE(safe_command_clears_faults(word({{0, kFaultCommandTimeout}}) | rt::kHardStopBit, true));
 }
 
 }  // namespace

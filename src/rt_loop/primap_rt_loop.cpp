@@ -48,6 +48,7 @@
 #include "primap/controller.hpp"
 #include "primap/rt/latest_value.hpp"
 #include "primap/rt/spsc_queue.hpp"
+#include "rt_policy.hpp"
 #include "rt_thread.hpp"
 #include "summary.hpp"
 
@@ -70,13 +71,6 @@ PsdSample no_sample() {
   s.seq = -1;
   return s;
 }
-
-/// Shared::amplifier_faults bit of an emergency stop the daemon never clears by itself.
-constexpr std::uint64_t kHardStopBit = std::uint64_t{1} << 63;
-/// Fault bits the daemon clears by itself while holding the safe output: a command timeout
-/// (a stall of this daemon or a restart) and the emergency latched because another amplifier
-/// reported one. Overcurrent, overtemperature and supply faults stay latched until a restart.
-constexpr std::uint8_t kSelfClearingFaults = kFaultCommandTimeout | kFaultEmergency;
 
 /// State shared between the threads; allocated once before any thread starts.
 struct Shared {
@@ -130,11 +124,6 @@ int write_command(Bus& bus, FrameFormat fmt, const StrutCommand& c) noexcept {
   return failed;
 }
 
-/// Latched fault bits of amplifier i from the packed word of Shared::amplifier_faults.
-constexpr std::int64_t faults_of(std::uint64_t packed, int i) noexcept {
-  return static_cast<std::int64_t>((packed >> (8 * i)) & 0xFFu);
-}
-
 void* rt_main(void* arg) {
   RtContext& c = *static_cast<RtContext*>(arg);
   const DaemonConfig& cfg = *c.cfg;
@@ -183,9 +172,7 @@ void* rt_main(void* arg) {
     sh.psd.read(sample);
     const std::int64_t now_us = wake / 1000;
     const bool have_sample = sample.seq >= 0;
-    const bool stale = !have_sample || now_us - sample.utime_us > cfg.stale_after_us ||
-                       // a future timestamp would never age: treat it like no sample
-                       sample.utime_us - now_us > c.limits.max_future_us;
+    const bool stale = psd_sample_stale(sample, now_us, cfg.stale_after_us, c.limits.max_future_us);
     const bool invalid = have_sample && !stale &&
                          check_psd_sample(sample, c.limits, now_us) != MessageCheck::ok;
     const std::uint64_t faults = sh.amplifier_faults.load(std::memory_order_relaxed);
@@ -258,16 +245,7 @@ void* rt_main(void* arg) {
       // Clear latched faults while safe: at start-up (leftovers of an earlier run; restarting
       // the daemon is the reset), and later only kSelfClearingFaults, which a stall of this
       // daemon causes; other faults stay latched until a restart (docs/rt-loop.md).
-      bool clear = !ever_closed && (faults & kHardStopBit) == 0;
-      if (faults != 0 && (faults & kHardStopBit) == 0) {
-        bool self_clearing = true;
-        for (int i = 0; i < kAmplifierCount; ++i) {
-          if ((faults_of(faults, i) & ~static_cast<std::int64_t>(kSelfClearingFaults)) != 0) {
-            self_clearing = false;
-          }
-        }
-        clear = clear || self_clearing;
-      }
+      const bool clear = safe_command_clears_faults(faults, ever_closed);
       out = make_safe_command(seq, status_request, clear);
     }
     closed = run;
@@ -463,8 +441,7 @@ void status_main(Bus* bus, Shared* sh, AmplifierStats* st) {
           st->faults_seen[s.index] = static_cast<std::uint8_t>(st->faults_seen[s.index] | s.faults);
           st->last[s.index] = s;
           st->have_status[s.index] = true;
-          const std::uint64_t latched = s.faults & kFaultLatchingMask;
-          packed = (packed & ~(std::uint64_t{0xFF} << (8 * s.index))) | (latched << (8 * s.index));
+          packed = with_status(packed, s);
           sh->amplifier_faults.store(packed, std::memory_order_relaxed);
           break;
         }
@@ -475,16 +452,7 @@ void status_main(Bus* bus, Shared* sh, AmplifierStats* st) {
             break;
           }
           ++st->emergency_frames;
-          const int src = static_cast<int>(e.source);
-          if (src >= 1 && src <= kAmplifierCount) {
-            // An amplifier's emergency carries its own fault bits (protocol 5.5); its next
-            // status frame replaces them.
-            const int i = src - 1;
-            packed |= static_cast<std::uint64_t>(e.faults & kFaultLatchingMask) << (8 * i);
-          } else {
-            // Operator, supervisor or another controller: a stop the daemon must not clear.
-            packed |= kHardStopBit;
-          }
+          packed = with_emergency(packed, e);
           sh->amplifier_faults.store(packed, std::memory_order_relaxed);
           break;
         }

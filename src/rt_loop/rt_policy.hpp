@@ -1,0 +1,72 @@
+#pragma once
+/// \file rt_policy.hpp
+/// The daemon's per-cycle decisions as pure functions (so they are unit-tested apart from the
+/// threads): when a PSD sample is too old to use, how the amplifiers' reported faults are kept
+/// in one atomic word, and when the safe command may carry CLEAR_FAULT (docs/rt-loop.md, "Fault
+/// clearing"; docs/can-protocol.md 4.1, 4.3, 4.4, 5). All noexcept, allocation-free.
+
+#include <cstdint>
+
+#include "can_protocol.hpp"
+#include "messages.hpp"
+
+namespace primap {
+namespace rt {
+
+/// Bit of the packed fault word for an emergency stop the daemon never clears by itself (from
+/// the operator/supervisor or from another controller).
+inline constexpr std::uint64_t kHardStopBit = std::uint64_t{1} << 63;
+
+/// Fault bits the daemon clears by itself while it holds the safe output: a command timeout (a
+/// stall or a restart of this daemon) and the emergency an amplifier latches because another
+/// one reported a fault. Overcurrent, overtemperature and supply faults stay latched.
+inline constexpr std::uint8_t kSelfClearingFaults = kFaultCommandTimeout | kFaultEmergency;
+
+/// True when the newest sample cannot be used: none yet (seq < 0), older than `stale_after_us`
+/// [us] by its CLOCK_MONOTONIC timestamp, or stamped more than `max_future_us` [us] ahead of
+/// `now_us` (such a sample would never age; its publisher uses another clock).
+constexpr bool psd_sample_stale(const PsdSample& s, std::int64_t now_us, std::int64_t stale_after_us,
+                                std::int64_t max_future_us) noexcept {
+  return s.seq < 0 || detail::exceeds_by(now_us, s.utime_us, stale_after_us) ||
+         detail::exceeds_by(s.utime_us, now_us, max_future_us);
+}
+
+/// Latched fault bits (kFaultLatchingMask) of amplifier `i` (0..5) in the packed word.
+constexpr std::uint8_t amplifier_faults(std::uint64_t packed, int i) noexcept {
+  return static_cast<std::uint8_t>((packed >> (8 * i)) & 0xFFu);
+}
+
+/// The packed word after amplifier `s.index` reported `s`: its byte becomes the latched fault
+/// bits of the status (the warning bit 5 is not a fault); other bytes and kHardStopBit stay.
+constexpr std::uint64_t with_status(std::uint64_t packed, const AmplifierStatus& s) noexcept {
+  const int shift = 8 * s.index;
+  const std::uint64_t latched = s.faults & kFaultLatchingMask;
+  return (packed & ~(std::uint64_t{0xFF} << shift)) | (latched << shift);
+}
+
+/// The packed word after emergency frame `e`: from amplifier i its fault bits are added to byte
+/// i (its next status replaces them); from anyone else kHardStopBit is set for good.
+constexpr std::uint64_t with_emergency(std::uint64_t packed, const EmergencyStop& e) noexcept {
+  const int src = static_cast<int>(e.source);
+  if (src >= 1 && src <= kAmplifierCount) {
+    return packed | (static_cast<std::uint64_t>(e.faults & kFaultLatchingMask) << (8 * (src - 1)));
+  }
+  return packed | kHardStopBit;
+}
+
+/// Whether this cycle's safe command carries CLEAR_FAULT: never after a hard stop; always
+/// before the loop has closed for the first time (`ever_closed` false: leftovers of an earlier
+/// run, restarting the daemon is the reset); afterwards only when some amplifier reports a fault
+/// and every reported fault bit is in kSelfClearingFaults.
+constexpr bool safe_command_clears_faults(std::uint64_t packed, bool ever_closed) noexcept {
+  if ((packed & kHardStopBit) != 0) return false;
+  if (!ever_closed) return true;
+  if (packed == 0) return false;
+  for (int i = 0; i < kAmplifierCount; ++i) {
+    if ((amplifier_faults(packed, i) & ~kSelfClearingFaults) != 0) return false;
+  }
+  return true;
+}
+
+}  // namespace rt
+}  // namespace primap
