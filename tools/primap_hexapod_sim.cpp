@@ -281,8 +281,7 @@ class Simulator {
       const std::int64_t t_k = t0_ns_ + k * period_ns_;
       const double t_s = static_cast<double>(k) / opt_.rate_hz;
       TickRecord& rec = record(k, t_k);
-      const bool paused = opt_.pause_at_s >= 0.0 && t_s >= opt_.pause_at_s && t_s < opt_.pause_at_s + opt_.pause_for_s;
-      if (paused) {
+      if (in_pause(k)) {
         ++psd_paused_;
       } else {
         publish_psd(k, t_k);
@@ -313,6 +312,7 @@ class Simulator {
           TickRecord& missed = record(k, t0_ns_ + k * period_ns_);
           missed.drive = bank_.drive_counts();
           ++skipped_ticks_;
+          if (in_pause(k)) ++psd_paused_;
         }
       }
     }
@@ -350,6 +350,12 @@ class Simulator {
     const timespec ts = primap::sim::to_timespec(t_ns);
     // EINTR (a stop signal) returns early; the loop then sees the stop flag.
     ::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+  }
+
+  /// True if tick k lies in the --pause-psd-at/--pause-psd-for window (its sample is withheld).
+  bool in_pause(std::int64_t k) const noexcept {
+    const double t_s = static_cast<double>(k) / opt_.rate_hz;
+    return opt_.pause_at_s >= 0.0 && t_s >= opt_.pause_at_s && t_s < opt_.pause_at_s + opt_.pause_for_s;
   }
 
   Phase phase_of(double t_s) const noexcept {

@@ -40,7 +40,11 @@ if ((!inner)); then
   if ((do_build)); then
     "$root/tools/install-deps.sh"
     say "building (cmake --preset release, $(nproc) jobs) ..."
-    cmake -S "$root" --preset release >/dev/null
+    if [[ $build == "$root/build/release" ]]; then
+      (cd "$root" && cmake --preset release >/dev/null)
+    else
+      cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+    fi
     cmake --build "$build" -j "$(nproc)"
   fi
   for p in tools/primap-hexapod-sim tools/primap-bus-dump src/rt_loop/primap-rt-loop; do

@@ -17,12 +17,16 @@ rate=2000
 pause_at=3
 pause_for=1
 run_s=7
+# PSD age limit 5 ms (10 cycles) rather than the default 2 ms: the 1 s pause is the stale event
+# under test; with 2 ms, a 2-3 ms scheduling hiccup of the loaded 2-core host elsewhere in the run
+# makes extra safe periods whose transients land in the "after" window (seen: 22 urad once in 4).
+stale_us=5000
 start sim "$SIM" --bus "$BUS" --lcm-url "$LCM_URL" --rate "$rate" --priority 70 \
   --pause-psd-at "$pause_at" --pause-psd-for "$pause_for" --pause-grace-ms 20 --settle-s 1 \
   --summary-json "$OUT/sim.json"
 sleep 0.3
 start daemon "$DAEMON" --bus "$BUS" --lcm-url "$LCM_URL" --rate "$rate" --weights Wa \
-  --command spiral --spiral-duration-s 8 --duration "$run_s" --allow-degraded \
+  --command spiral --spiral-duration-s 8 --duration "$run_s" --allow-degraded --stale-after-us "$stale_us" \
   --summary-json "$OUT/daemon.json"
 wait_exit daemon $((run_s + 20))
 sleep 0.3
