@@ -14,6 +14,17 @@ function(primap_add_gtest name)
 endfunction()
 
 # --- core: mappings (issue 2) ---
+foreach(scalar double float)
+  add_executable(test_mapping_random_${scalar} test_mapping_random.cpp)
+  target_compile_definitions(test_mapping_random_${scalar} PRIVATE PRIMAP_TEST_SCALAR=${scalar})
+  target_link_libraries(test_mapping_random_${scalar} PRIVATE primap::primap primap_warnings GTest::gtest)
+  # Many size instantiations: -O1 keeps the build short; test speed does not matter here.
+  target_compile_options(test_mapping_random_${scalar} PRIVATE -O1)
+  gtest_discover_tests(test_mapping_random_${scalar} TEST_PREFIX "${scalar}." PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
+endforeach()
+primap_add_gtest(test_mapping_properties SOURCES test_mapping_properties.cpp LIBS GTest::gmock)
+primap_add_gtest(test_no_malloc SOURCES test_no_malloc.cpp)
+primap_add_gtest(test_paper_example SOURCES test_paper_example.cpp)
 # --- core: hexapod kinematics (issue 2) ---
 primap_add_gtest(test_hexapod SOURCES test_hexapod.cpp LABELS unit LIBS GTest::gmock)
 # --- control building blocks and plant simulator (issue 3) ---
@@ -61,3 +72,6 @@ if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-writ
   set_tests_properties(rt_timing PROPERTIES LABELS timing TIMEOUT 120 RUN_SERIAL TRUE)
 endif()
 # --- packaging ---
+add_test(NAME package_find_package
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} ${CMAKE_GENERATOR})
+set_tests_properties(package_find_package PROPERTIES LABELS unit)

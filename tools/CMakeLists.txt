@@ -1,5 +1,8 @@
 # Example and experiment programs.
 # --- examples (issue 2) ---
+add_executable(primap-map-spiral primap_map_spiral.cpp)
+target_link_libraries(primap-map-spiral PRIVATE primap::primap primap_warnings)
+install(TARGETS primap-map-spiral)
 # --- experiment (issue 3) ---
 add_executable(primap-experiment primap_experiment.cpp)
 target_link_libraries(primap-experiment PRIVATE primap::primap primap_warnings)

@@ -26,6 +26,7 @@
 #include <cmath>
 #include <string>
 
+#include "primap/experiment_weights.hpp"
 #include "primap/command.hpp"
 #include "primap/controller.hpp"
 #include "primap/design.hpp"
@@ -41,11 +42,9 @@ struct ExperimentWeightingSpec {
 
 /// Wa = I, Wb = diag(2,1,2,1,2,1), Wc = diag(1,2,1,2,1,2) (paper, Section 4; theorems.md).
 inline std::array<ExperimentWeightingSpec, 3> paper_weightings() {
-  Eigen::Matrix<double, 6, 1> a, b, c;
-  a << 1, 1, 1, 1, 1, 1;
-  b << 2, 1, 2, 1, 2, 1;
-  c << 1, 2, 1, 2, 1, 2;
-  return {{{"Wa", a.asDiagonal()}, {"Wb", b.asDiagonal()}, {"Wc", c.asDiagonal()}}};
+  return {{{"Wa", experiment_weight(ExperimentWeighting::Wa)},
+           {"Wb", experiment_weight(ExperimentWeighting::Wb)},
+           {"Wc", experiment_weight(ExperimentWeighting::Wc)}}};
 }
 
 /// The paper's Table 1, RMS tracking error [urad], columns Wa, Wb, Wc.
