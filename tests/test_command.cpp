@@ -10,6 +10,7 @@
 #include <limits>
 #include <string>
 #include <type_traits>
+#include "test_util.hpp"
 
 namespace {
 
@@ -33,17 +34,7 @@ double dist(const PointingCommand& a, const PointingCommand& b) {
   return std::hypot(a.alpha - b.alpha, a.beta - b.beta);
 }
 
-template <typename F>
-std::string message_of(F&& f) {
-  try {
-    f();
-  } catch (const primap::invalid_argument& e) {
-    return e.what();
-  } catch (...) {
-    return "<other exception>";
-  }
-  return "<no exception>";
-}
+using primap_test::message_of;
 
 TEST(SpiralCommand, DefaultsAreTheModelPageValues) {
   const SpiralCommand s;

@@ -12,6 +12,7 @@
 #include <limits>
 #include <tuple>
 #include <vector>
+#include "test_util.hpp"
 
 namespace {
 
@@ -613,17 +614,7 @@ TEST(CompensatorFloat, SinglePrecisionTracksDoublePrecision) {
 // Bad configuration: every case throws primap::invalid_argument naming the problem
 // ---------------------------------------------------------------------------------------------
 
-template <typename F>
-std::string message_of(F&& f) {
-  try {
-    f();
-  } catch (const primap::invalid_argument& e) {
-    return e.what();
-  } catch (...) {
-    return "<other exception>";
-  }
-  return "<no exception>";
-}
+using primap_test::message_of;
 
 TEST(CompensatorValidation, DiscretizationAndLimits) {
   const ContinuousDesign d = lead_rolloff();

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "mapping_reference.hpp"
+#include "test_util.hpp"
 
 namespace {
 
@@ -216,17 +217,7 @@ TEST(VelocityMappingSubspace, GeneralMajorSubspace) {
   }
 }
 
-template <class F>
-std::string message_of(F&& f) {
-  try {
-    f();
-  } catch (const primap::invalid_argument& e) {
-    return e.what();
-  } catch (...) {
-    return "wrong exception type";
-  }
-  return "no exception";
-}
+using primap_test::message_of;
 
 TEST(MappingErrors, VelocityConstructionMessages) {
   std::mt19937_64 rng(9);
