@@ -127,7 +127,8 @@ start_sim strace
 DAEMON_PID=$!
 tid=""
 for _ in $(seq 1 200); do
-  tid=$(sed -n 's/.*real-time thread tid \([0-9][0-9]*\).*/\1/p' "$OUT/strace.log" | head -n 1)
+  # The background daemon may not have created its log yet: no error, no set -e exit.
+  tid=$(sed -n 's/.*real-time thread tid \([0-9][0-9]*\).*/\1/p' "$OUT/strace.log" 2>/dev/null | head -n 1 || true)
   [[ -n $tid ]] && break
   sleep 0.01
 done
