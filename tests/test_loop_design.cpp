@@ -4,15 +4,22 @@
 // gain margin >= 6 dB, phase margin >= 35 deg and closed-loop poles inside the unit circle. The
 // margin finder is checked on an analytic loop, and the gain margin against the closed-loop
 // eigenvalues (scaling the loop gain across the margin must cross |z| = 1).
+// The low-rate design (100 .. 500 Hz, crossover below the tilt mode, notch on it) must meet gain
+// margin >= 6 dB, phase margin >= 30 deg and closed-loop stability with 1 and with 4 samples of
+// delay, also with the tilt mode 10 % off, and keep tracking under a randomly varying delay.
 
 #include "primap/design.hpp"
+
+#include "primap/command.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <vector>
 
 namespace {
 
@@ -265,6 +272,248 @@ TEST(DefaultDesign, RejectsBadDesignParametersNamingThem) {
   d = PointingLoopDesign{};
   d.rolloff_damping = 0.0;
   expect_throw(d, "rolloff_damping");
+  d = PointingLoopDesign{};
+  d.integrator_zeros = 0;
+  expect_throw(d, "integrator_zeros");
+  d = PointingLoopDesign{};
+  d.notch_hz = 10.0;  // below the 30 Hz crossover
+  expect_throw(d, "notch_hz");
+  d.notch_hz = 1000.0;  // at Nyquist
+  expect_throw(d, "notch_hz");
+  d.notch_hz = -1.0;
+  expect_throw(d, "notch_hz");
+  d = PointingLoopDesign{};
+  d.notch_hz = 100.0;
+  d.notch_zero_damping = 0.7;  // not below the pole damping: no notch
+  expect_throw(d, "notch_zero_damping");
+  d.notch_zero_damping = 0.2;
+  d.notch_pole_damping = 0.0;
+  expect_throw(d, "notch_pole_damping");
+  // Without a notch its dampings are not used, so not checked.
+  d = PointingLoopDesign{};
+  d.notch_pole_damping = -1.0;
+  EXPECT_NO_THROW((void)primap::design_pointing_loop(PlantParameters{}, d));
+}
+
+// ---- low-rate design --------------------------------------------------------------------
+
+PlantParameters at_rate(double fs, int delay = 1) {
+  PlantParameters p;
+  p.loop_rate_hz = fs;
+  p.computation_delay_samples = delay;
+  return p;
+}
+
+// The loop the daemon runs with --compensator low-rate: designed for one sample of delay.
+PointingLoop low_rate_loop(double fs) {
+  const PlantParameters p = at_rate(fs);
+  return primap::design_pointing_loop(p, primap::low_rate_pointing_loop_design(p));
+}
+
+TEST(TiltMode, IsAnEigenvalueOfThePlant) {
+  // Independent reference: the exact ZOH state matrix has eigenvalues exp(s T), |s| = w_n.
+  for (double ixx : {0.15, 0.3}) {
+    PlantParameters p;
+    p.payload_inertia_xx_kgm2 = ixx;
+    const double f = primap::tilt_mode_hz(p);
+    const HexapodPlant plant(p);
+    const Eigen::EigenSolver<Eigen::MatrixXd> es(plant.discrete_state_matrix(), false);
+    double best = 1e9;
+    for (int i = 0; i < es.eigenvalues().size(); ++i) {
+      const double fn = std::abs(std::log(es.eigenvalues()(i))) * p.loop_rate_hz / (2 * kPi);
+      best = std::min(best, std::abs(fn - f));
+    }
+    EXPECT_LT(best, 1e-6 * f) << ixx;
+    if (ixx == 0.15) {
+      EXPECT_NEAR(f, 15.9, 0.1);  // uw-fjh-model.md: "tilt about 15.9 Hz"
+    }
+  }
+  // The alpha response peaks there (at w_n sqrt(1 - 2 zeta^2), 0.3 % below for 5 % damping).
+  const PlantParameters p;
+  const HexapodPlant plant(p);
+  const Gain gm = major_gain(Matrix6::Identity());
+  const double f = primap::tilt_mode_hz(p);
+  double f_peak = 0, peak = 0;
+  for (double g = 0.95 * f; g < 1.05 * f; g += 1e-4 * f) {
+    const double m = std::abs(primap::mdof_plant_response(plant, gm, 0, 0, g));
+    if (m > peak) {
+      peak = m;
+      f_peak = g;
+    }
+  }
+  EXPECT_NEAR(f_peak / f, 1.0, 5e-3);
+}
+
+TEST(LowRateDesign, ParametersFollowTheRate) {
+  const PointingLoopDesign d200 = primap::low_rate_pointing_loop_design(at_rate(200));
+  EXPECT_EQ(d200.crossover_hz, 2.5);
+  EXPECT_EQ(d200.integrator_zeros, 1);
+  EXPECT_DOUBLE_EQ(d200.integrator_zero_hz, 0.75);
+  EXPECT_EQ(d200.lead_phase_deg, 0.0);
+  EXPECT_DOUBLE_EQ(d200.notch_hz, primap::tilt_mode_hz(PlantParameters{}));
+  EXPECT_DOUBLE_EQ(d200.rolloff_hz, 70.0);
+  // Below 200 Hz the crossover scales with the rate (same phase per sample of delay).
+  EXPECT_DOUBLE_EQ(primap::low_rate_pointing_loop_design(at_rate(100)).crossover_hz, 1.25);
+  EXPECT_EQ(primap::low_rate_pointing_loop_design(at_rate(500)).crossover_hz, 2.5);
+}
+
+TEST(LowRateDesign, MeetsTheMarginsWithOneAndFourSamplesOfDelay) {
+  // Intended rate 200 Hz (what the emulated guest sustains); also the ends of its range.
+  for (double fs : {200.0, 100.0, 250.0, 500.0}) {
+    const PointingLoop loop = low_rate_loop(fs);
+    for (int delay : {1, 4}) {
+      const PointingLoopAnalysis a = primap::analyze_pointing_loop(at_rate(fs, delay), loop);
+      for (const LoopMargins* m : {&a.alpha, &a.beta}) {
+        EXPECT_NEAR(m->crossover_hz, loop.design.crossover_hz, 1e-6) << fs << " " << delay;
+        EXPECT_GE(m->phase_margin_deg, 30.0) << fs << " Hz, delay " << delay;
+        EXPECT_GE(m->gain_margin_db, 6.0) << fs << " Hz, delay " << delay;
+        EXPECT_GE(m->lower_gain_margin_db, 6.0) << fs << " Hz, delay " << delay;
+        EXPECT_EQ(m->gain_crossovers, 1) << fs << " Hz, delay " << delay;
+      }
+      EXPECT_LT(a.spectral_radius, 1.0) << fs << " Hz, delay " << delay;
+      // 12 plant + 2 x (3 sections x 2) compensator + 2 d delay states.
+      EXPECT_EQ(a.closed_loop_poles.size(), 12u + 12u + 2u * static_cast<unsigned>(delay));
+      if (fs == 200.0) {
+        std::printf(
+            "low-rate pointing loop at %.0f Hz, delay %d sample(s):\n"
+            "  alpha: crossover %.2f Hz, phase margin %.1f deg, gain margin %.1f dB at %.2f Hz\n"
+            "  beta:  crossover %.2f Hz, phase margin %.1f deg, gain margin %.1f dB at %.2f Hz\n"
+            "  closed loop (both axes): %zu poles, spectral radius %.5f\n",
+            fs, delay, a.alpha.crossover_hz, a.alpha.phase_margin_deg, a.alpha.gain_margin_db,
+            a.alpha.phase_crossover_hz, a.beta.crossover_hz, a.beta.phase_margin_deg,
+            a.beta.gain_margin_db, a.beta.phase_crossover_hz, a.closed_loop_poles.size(),
+            a.spectral_radius);
+        const std::string key = "delay" + std::to_string(delay) + "_";
+        RecordProperty(key + "phase_margin_deg", std::to_string(a.alpha.phase_margin_deg));
+        RecordProperty(key + "gain_margin_db", std::to_string(a.alpha.gain_margin_db));
+      }
+    }
+  }
+  // Why it exists: the default design diverges at 200 Hz.
+  const PlantParameters p = at_rate(200);
+  const PointingLoop def = primap::design_pointing_loop(p);
+  EXPECT_GT(primap::analyze_pointing_loop(p, def).spectral_radius, 1.0);
+}
+
+TEST(LowRateDesign, GainMarginAgreesWithClosedLoopEigenvalues) {
+  // With 4 samples of delay at 200 Hz: scaling the gain across the margin crosses |z| = 1.
+  const PlantParameters p = at_rate(200, 4);
+  const PointingLoop loop = low_rate_loop(200);
+  const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
+  const HexapodPlant plant(p);
+  const Gain gm = major_gain(Matrix6::Identity());
+  const double g = std::pow(10.0, a.alpha.gain_margin_db / 20.0);
+  EXPECT_LT(spectral_radius(primap::closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta, 0.98 * g)), 1.0);
+  EXPECT_GT(spectral_radius(primap::closed_loop_poles(plant, gm, loop.g_alpha, loop.g_beta, 1.02 * g)), 1.0);
+}
+
+TEST(LowRateDesign, KeepsTheMarginsWithTheTiltModeTenPercentOff) {
+  // The notch is designed for the nominal plant; the rig's mode may differ. Inertia x 0.81 and
+  // x 1.21 move the tilt mode by +-10 % (w_n ~ 1 / sqrt(I) as ms Q_00 << Ixx).
+  const PointingLoop loop = low_rate_loop(200);
+  for (double scale : {0.81, 1.21}) {
+    for (int delay : {1, 4}) {
+      PlantParameters p = at_rate(200, delay);
+      p.payload_inertia_xx_kgm2 *= scale;
+      p.payload_inertia_yy_kgm2 *= scale;
+      const PointingLoopAnalysis a = primap::analyze_pointing_loop(p, loop);
+      EXPECT_GE(a.alpha.phase_margin_deg, 30.0) << scale << " " << delay;
+      EXPECT_GE(a.alpha.gain_margin_db, 6.0) << scale << " " << delay;
+      EXPECT_LT(a.spectral_radius, 1.0) << scale << " " << delay;
+    }
+  }
+}
+
+TEST(LowRateDesign, NotchSitsExactlyOnTheTiltModeAfterDiscretisation) {
+  // The notch's discrete response at notch_hz is exactly zero damping / pole damping (its
+  // continuous minimum, moved there by the Tustin predistortion), and it is the minimum.
+  const double fs = 200;
+  const PointingLoopDesign d = primap::low_rate_pointing_loop_design(at_rate(fs));
+  PointingLoopDesign without = d;
+  without.notch_hz = 0.0;
+  const primap::Discretization disc{fs, d.crossover_hz};
+  const PointingCompensator with_n =
+      PointingCompensator::from_continuous(primap::pointing_compensator_shape(d, fs), disc);
+  const PointingCompensator no_n =
+      PointingCompensator::from_continuous(primap::pointing_compensator_shape(without, fs), disc);
+  EXPECT_EQ(with_n.section_count(), 3);  // (s + w_i)/s^2, notch, roll-off
+  const auto notch = [&](double f) { return std::abs(with_n.frequency_response(f) / no_n.frequency_response(f)); };
+  EXPECT_NEAR(notch(d.notch_hz), d.notch_zero_damping / d.notch_pole_damping, 1e-9);
+  double f_min = 0, v_min = 1e9;
+  for (double f = 0.8 * d.notch_hz; f < 1.2 * d.notch_hz; f += 1e-4 * d.notch_hz) {
+    if (notch(f) < v_min) {
+      v_min = notch(f);
+      f_min = f;
+    }
+  }
+  EXPECT_NEAR(f_min / d.notch_hz, 1.0, 2e-4);
+  EXPECT_NEAR(notch(0.01), 1.0, 1e-6);  // unity DC gain
+  // Type 2: |G| ~ 1/f^2 far below the PI zero; ~ 1/f between the zero and the crossover region.
+  const double r = std::abs(with_n.frequency_response(0.005)) / std::abs(with_n.frequency_response(0.01));
+  EXPECT_NEAR(r, 4.0, 0.01);
+}
+
+// One closed-loop run of the 8 s spiral at 200 Hz through the controller and the simulated
+// plant. With `jitter`, each command reaches the amplifiers 0 to 3 samples late (uniformly at
+// random, never older than the one already applied), as when the daemon's wake-ups are late.
+struct JitterRun {
+  double alpha_rms_urad = 0, beta_rms_urad = 0, peak_input_pct = 0;
+  long dac_saturated = 0;
+};
+JitterRun run_spiral_200hz(const PointingLoop& loop, bool jitter) {
+  const PlantParameters p = at_rate(200);
+  HexapodPlant plant(p);
+  primap::PointingController controller(loop.controller, loop.g_alpha, loop.g_beta);
+  primap::SpiralParameters sp;
+  sp.duration_s = 8.0;
+  const primap::SpiralCommand spiral(sp);
+  primap::detail::Xoshiro256 rng(11);
+  const long n = 8 * 200;
+  std::vector<DacCommand> sent;
+  long applied = 0;
+  double ea2 = 0, eb2 = 0;
+  JitterRun r;
+  for (long k = 0; k < n; ++k) {
+    const primap::PointingCommand cmd = spiral.sample(static_cast<double>(k) / p.loop_rate_hz);
+    const primap::PointingCommand meas{plant.psd().alpha, plant.psd().beta};
+    const primap::ControlOutput& o = controller.step(meas, cmd);
+    sent.push_back(o.dac);
+    const long late = jitter ? static_cast<long>(rng.next() % 4) : 0;
+    applied = std::max(applied, k - late);
+    const DacCommand& dac = sent[static_cast<std::size_t>(applied)];
+    if (o.dac_saturated != 0) ++r.dac_saturated;
+    for (std::int16_t w : dac) r.peak_input_pct = std::max(r.peak_input_pct, 100.0 * std::abs(w) / 32767.0);
+    plant.step(dac);
+    ea2 += (cmd.alpha - meas.alpha) * (cmd.alpha - meas.alpha);
+    eb2 += (cmd.beta - meas.beta) * (cmd.beta - meas.beta);
+  }
+  r.alpha_rms_urad = 1e6 * std::sqrt(ea2 / n);
+  r.beta_rms_urad = 1e6 * std::sqrt(eb2 / n);
+  return r;
+}
+
+TEST(LowRateDesign, TracksTheSpiralUnderRandomDelayJitter) {
+  const PointingLoop loop = low_rate_loop(200);
+  const JitterRun steady = run_spiral_200hz(loop, false);
+  const JitterRun jittered = run_spiral_200hz(loop, true);
+  std::printf("low-rate loop, 8 s spiral at 200 Hz: RMS error alpha %.1f beta %.1f urad; with 0-3 samples "
+              "of random extra delay %.1f / %.1f urad; peak strut input %.1f / %.1f %%\n",
+              steady.alpha_rms_urad, steady.beta_rms_urad, jittered.alpha_rms_urad,
+              jittered.beta_rms_urad, steady.peak_input_pct, jittered.peak_input_pct);
+  // Reference: not tracking at all leaves the spiral's RMS radius a / sqrt(3) = 289 urad. The
+  // steady run is dominated by the strut-force disturbance exciting the (notched, passively 5 %
+  // damped) tilt mode; jitter may add to it but not double it, nor saturate anything.
+  for (const JitterRun* r : {&steady, &jittered}) {
+    EXPECT_LT(r->alpha_rms_urad, 0.15 * 289.0);
+    EXPECT_LT(r->beta_rms_urad, 0.15 * 289.0);
+    EXPECT_EQ(r->dac_saturated, 0);
+    EXPECT_LT(r->peak_input_pct, 30.0);
+  }
+  EXPECT_LT(jittered.alpha_rms_urad, 1.5 * steady.alpha_rms_urad);
+  EXPECT_LT(jittered.beta_rms_urad, 1.5 * steady.beta_rms_urad);
+  // The default design under the same conditions diverges (it needs ~1 kHz).
+  const JitterRun def = run_spiral_200hz(primap::design_pointing_loop(at_rate(200)), false);
+  EXPECT_GT(def.alpha_rms_urad, 289.0);
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 #pragma once
 /// \file design.hpp
-/// The default pointing-loop design for the simulated rig (issue 3, section 3) and the
-/// open/closed-loop analysis used to check it.
+/// The default pointing-loop design for the simulated rig (issue 3, section 3), a low-rate
+/// design for loops at 100 .. 500 Hz, and the open/closed-loop analysis used to check them.
 ///
 /// ## The loop (paper, Figure 3; uw-fjh-model.md)
 /// Per axis (alpha shown; beta alike) the discrete loop at the loop rate fs is
@@ -37,6 +37,32 @@
 /// above -180 degrees between DC and the crossover); closed-loop spectral radius 0.99904, which
 /// is the open-loop translation modes (9.9 Hz, 3 % damping): the SDOF are not controlled.
 ///
+/// ## The low-rate design (low_rate_pointing_loop_design)
+/// A 30 Hz crossover needs about 1 kHz: each sample of delay costs 360 fc / fs degrees there, and
+/// the default design has 13 deg of phase margin at 500 Hz and is unstable below about 400 Hz.
+/// For 100 .. 500 Hz loops with several samples of delay (the emulated guest of the vcan test
+/// sustains 220-275 cycles/s, with wake-ups tens of ms late under load) the loop crosses over
+/// BELOW the tilt mode, where P is flat (unity gain), so the compensator supplies the slope:
+///     G(s) = K (s + w_i)/s^2  N(s)  w_r^2/(s^2 + 2 zeta_r w_r s + w_r^2)
+///   - (s + w_i)/s^2, w_i = 0.3 w_c (integrator_zeros = 1): -20 dB/decade and about -107 deg
+///     at the crossover, -40 dB/decade far below (type 2, as the default);
+///   - N(s) = (s^2 + 2 zeta_z w_n s + w_n^2)/(s^2 + 2 zeta_p w_n s + w_n^2), a notch on the tilt
+///     mode w_n (tilt_mode_hz(), 15.85 Hz), zeta_z = 0.2, zeta_p = 0.7: without it the mode's
+///     20 dB peak brings |L| back to about 1 near 16 Hz with the phase past -180 deg. The notch
+///     (depth 0.29) gain-stabilises the mode, which is robust to delay (delay only turns the phase
+///     there) and, being wide, to a +-10 % error in the mode frequency. Its continuous frequency
+///     is predistorted (c tan(pi f_n / fs), Tustin constant c) so the discrete notch is on f_n;
+///   - roll-off at 0.35 fs, damping 0.7; no lead;
+///   - crossover 2.5 Hz for fs >= 200 Hz, fs / 80 below (the same phase per sample of delay).
+/// Figures at 200 Hz (test_loop_design prints them): with 1 sample of delay phase margin
+/// 53.9 deg, gain margin 13.3 dB at 11.4 Hz; with 4 samples 40.4 deg and 8.3 dB at 6.3 Hz; no
+/// lower gain margin; closed-loop spectral radius 0.99043 (the translation modes again).
+/// The price: the loop leaves the tilt mode its passive 5 % damping, so the simulator's
+/// strut-force disturbance rings it. The 8 s spiral at 200 Hz tracks with 28-31 urad RMS
+/// (7 urad without the disturbance; primap-experiment --rate 200 --compensator low-rate),
+/// against 4 urad for the default design at 2 kHz. (The simulated disturbance is white per
+/// sample with a fixed RMS, so at 200 Hz its spectral density is 10 x the 2 kHz calibration.)
+///
 /// Everything here runs at configuration time and may allocate; nothing is per-cycle.
 
 #include <Eigen/Core>
@@ -57,12 +83,25 @@
 
 namespace primap {
 
-/// Parameters of the default G_alpha / G_beta (see the file comment). Frequencies [Hz].
+/// Parameters of G_alpha / G_beta (see the file comment). Frequencies [Hz]. The defaults are the
+/// default design; low_rate_pointing_loop_design() gives the low-rate one.
 struct PointingLoopDesign {
   double crossover_hz = 30.0;        ///< |L| = 1 here; in (0, fs/2)
-  double integrator_zero_hz = 2.0;   ///< zeros of the double integrator; in (0, crossover_hz)
-  double lead_phase_deg = 60.0;      ///< peak lead phase [deg]; in [0, 90)
+  double integrator_zero_hz = 2.0;   ///< zero(s) of the integrators; in (0, crossover_hz)
+  /// How many of the two integrators have their zero at integrator_zero_hz: 2 (the default) is
+  /// the double integrator ((s + w_i)/s)^2, flat above w_i, for a crossover above the tilt mode
+  /// where the plant's mass line gives the slope; 1 is (s + w_i)/s^2 (a PI times an integrator),
+  /// -20 dB/decade through a crossover below the tilt mode where the plant is flat. In {1, 2}.
+  int integrator_zeros = 2;
+  double lead_phase_deg = 60.0;      ///< peak lead phase [deg]; in [0, 90) (0: no lead section)
   double lead_centre_hz = 40.0;      ///< frequency of the peak lead; in (0, fs/2)
+  /// Centre of a notch on the tilt mode [Hz]; 0 (the default) means no notch, else in
+  /// (crossover_hz, fs/2). Placed so that the DISCRETE notch sits exactly here (file comment).
+  double notch_hz = 0.0;
+  /// Damping ratio of the notch's zeros; in [0, notch_pole_damping). The depth at notch_hz is
+  /// notch_zero_damping / notch_pole_damping; a larger value gives a shallower, wider notch.
+  double notch_zero_damping = 0.2;
+  double notch_pole_damping = 0.7;   ///< damping ratio of the notch's poles; > 0
   double rolloff_hz = 500.0;         ///< second-order roll-off; in (crossover_hz, fs/2)
   double rolloff_damping = 0.5;      ///< its damping ratio; > 0
 };
@@ -202,10 +241,41 @@ inline ContinuousDesign pointing_compensator_shape(const PointingLoopDesign& d, 
   if (!(std::isfinite(d.rolloff_damping) && d.rolloff_damping > 0.0)) {
     dd::fail("rolloff_damping must be finite and > 0, got " + dd::fmt(d.rolloff_damping));
   }
-  const double wi = 2.0 * detail::compensator::pi * d.integrator_zero_hz;
+  if (d.integrator_zeros != 1 && d.integrator_zeros != 2) {
+    dd::fail("integrator_zeros must be 1 or 2, got " + std::to_string(d.integrator_zeros));
+  }
+  if (!(std::isfinite(d.notch_hz) &&
+        (d.notch_hz == 0.0 || (d.notch_hz > d.crossover_hz && d.notch_hz < nyq)))) {
+    dd::fail("notch_hz must be 0 (no notch) or in (crossover_hz = " + dd::fmt(d.crossover_hz) +
+             ", fs/2 = " + dd::fmt(nyq) + ") Hz, got " + dd::fmt(d.notch_hz));
+  }
+  if (d.notch_hz > 0.0) {
+    if (!(std::isfinite(d.notch_pole_damping) && d.notch_pole_damping > 0.0)) {
+      dd::fail("notch_pole_damping must be finite and > 0, got " + dd::fmt(d.notch_pole_damping));
+    }
+    if (!(std::isfinite(d.notch_zero_damping) && d.notch_zero_damping >= 0.0 &&
+          d.notch_zero_damping < d.notch_pole_damping)) {
+      dd::fail("notch_zero_damping must be in [0, notch_pole_damping = " +
+               dd::fmt(d.notch_pole_damping) + "), got " + dd::fmt(d.notch_zero_damping));
+    }
+  }
+  const double pi = detail::compensator::pi;
+  const double wi = 2.0 * pi * d.integrator_zero_hz;
   ContinuousDesign g;
-  g.sections.push_back({1.0, 2.0 * wi, wi * wi, 1.0, 0.0, 0.0});  // ((s + w_i)/s)^2
+  if (d.integrator_zeros == 2) {
+    g.sections.push_back({1.0, 2.0 * wi, wi * wi, 1.0, 0.0, 0.0});  // ((s + w_i)/s)^2
+  } else {
+    g.sections.push_back({0.0, 1.0, wi, 1.0, 0.0, 0.0});  // (s + w_i)/s^2
+  }
   if (d.lead_phase_deg > 0.0) g.sections.push_back(lead_lag_section(d.lead_centre_hz, d.lead_phase_deg));
+  if (d.notch_hz > 0.0) {
+    // Tustin maps the continuous w to the discrete w_d with w = c tan(w_d T / 2): a continuous
+    // notch at c tan(pi f_n / fs) lands on f_n (2 % lower otherwise at 200 Hz).
+    const double c = detail::compensator::tustin_constant(Discretization{fs, d.crossover_hz});
+    const double wn = c * std::tan(pi * d.notch_hz / fs);
+    g.sections.push_back({1.0 / (wn * wn), 2.0 * d.notch_zero_damping / wn, 1.0, 1.0 / (wn * wn),
+                          2.0 * d.notch_pole_damping / wn, 1.0});
+  }
   g.sections.push_back(second_order_low_pass_section(d.rolloff_hz, d.rolloff_damping));
   g.gain = 1.0;
   return g;
@@ -214,10 +284,52 @@ inline ContinuousDesign pointing_compensator_shape(const PointingLoopDesign& d, 
 /// The default design parameters for a loop rate fs [Hz]: PointingLoopDesign{} with the roll-off
 /// lowered to 0.35 fs when 500 Hz would be too close to (or above) Nyquist, so that the default
 /// design exists for any rate above about 200 Hz (the margins shrink at low rates: at 1 kHz the
-/// phase margin is about 34 deg).
+/// phase margin is about 34 deg, at 500 Hz 13 deg, and below about 400 Hz the loop is unstable;
+/// use low_rate_pointing_loop_design() there).
 inline PointingLoopDesign pointing_loop_design_for(double loop_rate_hz) noexcept {
   PointingLoopDesign d;
   if (std::isfinite(loop_rate_hz) && d.rolloff_hz > 0.35 * loop_rate_hz) d.rolloff_hz = 0.35 * loop_rate_hz;
+  return d;
+}
+
+/// Natural frequency [Hz] of the plant's alpha tilt mode. In task space the plant is
+/// (Mx + ms Q) x'' + b Q x' + k Q x = J^-T f with Q = J^-T J^-1 (sim/plant.hpp's joint-space
+/// model with dl = J^-1 x); for the cubic FJH Q is diagonal (file comment), so the alpha mode is
+/// w_n = sqrt(k Q_00 / (Ixx + ms Q_00)). 15.85 Hz for the default plant (uw-fjh-model.md:
+/// "about 15.9 Hz"). Precondition: a cubic geometry (the only one CubicHexapod builds). Throws
+/// primap::invalid_argument on bad plant parameters.
+inline double tilt_mode_hz(const PlantParameters& p) {
+  const HexapodPlant plant(p);  // validates p
+  const Eigen::Matrix<double, 6, 6> jinv = plant.jacobian().inverse();
+  const double q00 = (jinv.transpose() * jinv)(0, 0);
+  return std::sqrt(p.strut_stiffness_n_per_m * q00 / (p.payload_inertia_xx_kgm2 + p.strut_moving_mass_kg * q00)) /
+         (2.0 * detail::compensator::pi);
+}
+
+/// The low-rate design (file comment, "The low-rate design") for the plant's loop rate
+/// fs = p.loop_rate_hz, meant for 100 .. 500 Hz and for delays of several samples:
+///   - crossover 2.5 Hz (fs / 80 below 200 Hz, so that a delay of a given number of samples costs
+///     the same phase at the crossover), six times below the tilt mode;
+///   - integrator_zeros = 1: (s + w_i)/s^2 with w_i at 0.3 x the crossover (type 2);
+///   - no lead;
+///   - a notch at tilt_mode_hz(p), zero damping 0.2, pole damping 0.7 (depth 0.29, wide enough
+///     that a +-10 % error in the mode frequency keeps the margins; test_loop_design);
+///   - roll-off at 0.35 fs, damping 0.7.
+/// Throws primap::invalid_argument on bad plant parameters (design_pointing_loop checks the
+/// resulting design against fs).
+inline PointingLoopDesign low_rate_pointing_loop_design(const PlantParameters& p) {
+  PointingLoopDesign d;
+  const double fs = p.loop_rate_hz;
+  d.crossover_hz = std::isfinite(fs) ? std::min(2.5, fs / 80.0) : 2.5;
+  d.integrator_zero_hz = 0.3 * d.crossover_hz;
+  d.integrator_zeros = 1;
+  d.lead_phase_deg = 0.0;
+  d.lead_centre_hz = d.crossover_hz;  // unused without a lead; kept valid
+  d.notch_hz = tilt_mode_hz(p);
+  d.notch_zero_damping = 0.2;
+  d.notch_pole_damping = 0.7;
+  d.rolloff_hz = 0.35 * fs;
+  d.rolloff_damping = 0.7;
   return d;
 }
 
