@@ -140,6 +140,20 @@ TEST(RtConfig, CommandSources) {
   EXPECT_EQ(parse({"--bus", "udp:1", "--command", "lcm"}).command, CommandSource::lcm);
 }
 
+TEST(RtConfig, CompensatorNames) {
+  // Exactly the two designs controller_setup.cpp knows (include/primap/design.hpp).
+  EXPECT_EQ(primap::rt::compensator_names(), (std::vector<std::string>{"default", "low-rate"}));
+  EXPECT_EQ(parse({"--bus", "udp:1"}).compensator, "default");
+  EXPECT_EQ(parse({"--bus", "udp:1", "--compensator", "low-rate"}).compensator, "low-rate");
+  EXPECT_EQ(parse({"--bus", "udp:1", "--compensator=low-rate", "--compensator", "default"}).compensator,
+            "default");
+  const TempFile f("bus = udp:1\ncompensator = low-rate\nrate = 200\n");
+  const DaemonConfig c = parse({"--config", f.path()});
+  EXPECT_EQ(c.compensator, "low-rate");
+  EXPECT_DOUBLE_EQ(c.rate_hz, 200.0);
+  EXPECT_THAT(primap::rt::daemon_usage(), HasSubstr("compensators: default, low-rate\n"));
+}
+
 TEST(RtConfig, WeightsOfThePaperAndCustomDiagonals) {
   // Paper Sec. 4: Wa = I, Wb = diag(2,1,2,1,2,1), Wc = diag(1,2,1,2,1,2).
   const std::array<double, 6> wa{1, 1, 1, 1, 1, 1}, wb{2, 1, 2, 1, 2, 1}, wc{1, 2, 1, 2, 1, 2};
@@ -207,7 +221,9 @@ TEST(RtConfig, EveryBadValueNamesTheKeyTheValueAndWhatIsAllowed) {
       {{"--weights", "1,2,3,-4,5,6"}, {"weight w4 = '-4'"}},
       {{"--weights", "1,2,3,4,nan,6"}, {"weight w5 = 'nan'"}},
       {{"--weights", "1,2,3,4,5,x"}, {"weight w6 = 'x'"}},
-      {{"--compensator", "pid"}, {"--compensator = 'pid'", "unknown compensator", "allowed: default"}},
+      {{"--compensator", "pid"}, {"--compensator = 'pid'", "unknown compensator", "allowed: default, low-rate"}},
+      {{"--compensator", "Low-Rate"}, {"--compensator = 'Low-Rate'", "allowed: default, low-rate"}},
+      {{"--compensator", ""}, {"--compensator = ''", "unknown compensator"}},
       {{"--command", "circle"}, {"--command = 'circle'", "allowed: spiral, hold, step, lcm"}},
       {{"--spiral-amplitude-urad", "6000"}, {"--spiral-amplitude-urad = '6000'", "allowed: 0 .. 5000 [urad]"}},
       {{"--spiral-amplitude-urad", "-1"}, {"--spiral-amplitude-urad = '-1'", "out of range"}},

@@ -165,7 +165,11 @@ const std::vector<Key>& keys() {
        "positive numbers (default Wa)",
        false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) { c.weights = parse_weights(v, w, &c.weights_name); }},
-      {"compensator", "NAME", "pointing-loop compensators (default: default)", false,
+      {"compensator", "NAME",
+       "pointing-loop compensators: default (30 Hz crossover, for about 1 kHz and up) or "
+       "low-rate (2.5 Hz crossover with a notch on the tilt mode, for 100 .. 500 Hz and delays "
+       "of several samples) (default: default)",
+       false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) {
          std::string allowed;
          for (const std::string& n : compensator_names()) {
@@ -317,7 +321,10 @@ std::int64_t DaemonConfig::warmup_cycles() const noexcept {
   return static_cast<std::int64_t>(std::ceil(warmup_s * rate_hz));
 }
 
-std::vector<std::string> compensator_names() { return {"default"}; }
+std::vector<std::string> compensator_names() {
+  // controller_setup.cpp maps each name to its design (include/primap/design.hpp).
+  return {"default", "low-rate"};
+}
 
 std::array<double, 6> parse_weights(const std::string& text, const std::string& where,
                                     std::string* name) {

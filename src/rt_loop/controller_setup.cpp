@@ -19,7 +19,10 @@ std::unique_ptr<PointingController> make_pointing_controller(const DaemonConfig&
   try {
     PlantParameters plant;
     plant.loop_rate_hz = cfg.rate_hz;
-    const PointingLoop loop = design_pointing_loop(plant);
+    // The names are config.cpp's compensator_names(); parsing has rejected any other.
+    const PointingLoop loop = cfg.compensator == "low-rate"
+                                  ? design_pointing_loop(plant, low_rate_pointing_loop_design(plant))
+                                  : design_pointing_loop(plant);
     ControllerParameters params = loop.controller;
     Eigen::Matrix<double, 6, 1> w;
     for (int i = 0; i < 6; ++i) w(i) = cfg.weights[static_cast<std::size_t>(i)];
