@@ -45,7 +45,11 @@ constexpr const char* kUsage =
     "model (defaults: uw-fjh-model.md):\n"
     "  --noise-urad X         PSD white noise RMS per axis [urad] (default 0.3)\n"
     "  --disturbance-n X      white strut-force disturbance RMS per strut [N] (default 0.1)\n"
-    "  --rate HZ              loop rate [Hz] (default 2000); the compensators are redesigned\n"
+    "  --rate HZ              loop rate [Hz], 100 .. 100000 (default 2000); the compensators\n"
+    "                         are redesigned for it\n"
+    "  --compensator NAME     default (30 Hz crossover; needs about 1 kHz or more) or low-rate\n"
+    "                         (2.5 Hz crossover below the tilt mode with a notch on it, for\n"
+    "                         100 .. 500 Hz and delays of several samples); see design.hpp\n"
     "  --delay N              computation delay [samples] (default 1, 0..8)\n"
     "  --exact-kinematics     PSD angles from the exact forward kinematics (default: constant J)\n"
     "command (defaults: the model page's spiral):\n"
@@ -58,6 +62,7 @@ constexpr const char* kUsage =
 
 struct Options {
   bool json = false;
+  std::string compensator = "default";
   bool independent_seeds = false;
   std::string csv_dir;
   primap::ExperimentConfig cfg;
@@ -117,7 +122,12 @@ Options parse(int argc, char** argv) {
     } else if (a == "--disturbance-n") {
       o.cfg.plant.disturbance_force_rms_n = parse_double("--disturbance-n", value(), 0.0, 100.0, "in [0, 100] N");
     } else if (a == "--rate") {
-      o.cfg.plant.loop_rate_hz = parse_double("--rate", value(), 200.0, 100000.0, "in [200, 100000] Hz");
+      o.cfg.plant.loop_rate_hz = parse_double("--rate", value(), 100.0, 100000.0, "in [100, 100000] Hz");
+    } else if (a == "--compensator") {
+      o.compensator = value();
+      if (o.compensator != "default" && o.compensator != "low-rate") {
+        usage_error("--compensator: unknown compensator '" + o.compensator + "'; allowed: default, low-rate");
+      }
     } else if (a == "--delay") {
       o.cfg.plant.computation_delay_samples = static_cast<int>(
           parse_integer("--delay", value(), 0, primap::HexapodPlant::kMaxDelaySamples));
@@ -137,7 +147,15 @@ Options parse(int argc, char** argv) {
     }
   }
   if (spiral_duration_given && !duration_given) o.cfg.duration_s = o.cfg.spiral.duration_s;
-  o.cfg.design = primap::pointing_loop_design_for(o.cfg.plant.loop_rate_hz);
+  if (o.compensator == "low-rate") {
+    try {
+      o.cfg.design = primap::low_rate_pointing_loop_design(o.cfg.plant);
+    } catch (const primap::invalid_argument& e) {
+      usage_error(std::string("--compensator low-rate: ") + e.what());
+    }
+  } else {
+    o.cfg.design = primap::pointing_loop_design_for(o.cfg.plant.loop_rate_hz);
+  }
   return o;
 }
 
@@ -227,10 +245,13 @@ int main(int argc, char** argv) {
                   p.dac_full_scale_counts, p.full_scale_force_n(), p.psd_focal_length_m,
                   1e3 * p.psd_range_rad, p.psd_bits);
       const primap::PointingLoopDesign& d = loop.design;
+      std::printf("    \"compensator\": \"%s\",\n", o.compensator.c_str());
       std::printf("    \"design\": {\"crossover_hz\": %.6g, \"integrator_zero_hz\": %.6g, "
-                  "\"lead_phase_deg\": %.6g, \"lead_centre_hz\": %.6g, \"rolloff_hz\": %.6g, "
-                  "\"rolloff_damping\": %.6g}\n  },\n",
-                  d.crossover_hz, d.integrator_zero_hz, d.lead_phase_deg, d.lead_centre_hz,
+                  "\"integrator_zeros\": %d, \"lead_phase_deg\": %.6g, \"lead_centre_hz\": %.6g, "
+                  "\"notch_hz\": %.6g, \"notch_zero_damping\": %.6g, \"notch_pole_damping\": %.6g, "
+                  "\"rolloff_hz\": %.6g, \"rolloff_damping\": %.6g}\n  },\n",
+                  d.crossover_hz, d.integrator_zero_hz, d.integrator_zeros, d.lead_phase_deg,
+                  d.lead_centre_hz, d.notch_hz, d.notch_zero_damping, d.notch_pole_damping,
                   d.rolloff_hz, d.rolloff_damping);
       std::printf("  \"loop\": {\"crossover_hz\": %.4f, \"phase_margin_deg\": %.3f, "
                   "\"gain_margin_db\": %.3f, \"phase_crossover_hz\": %.3f, "
@@ -269,9 +290,9 @@ int main(int argc, char** argv) {
                 p.disturbance_force_rms_n, static_cast<unsigned long long>(p.seed),
                 o.independent_seeds ? " (+0, +1, +2 per weighting)" : " (all weightings)",
                 p.exact_kinematics ? "exact kinematics" : "constant J");
-    std::printf("loop (alpha = beta): crossover %.1f Hz, phase margin %.1f deg, gain margin %.1f dB "
-                "at %.0f Hz\n\n",
-                an.alpha.crossover_hz, an.alpha.phase_margin_deg, an.alpha.gain_margin_db,
+    std::printf("loop (alpha = beta, %s compensator): crossover %.1f Hz, phase margin %.1f deg, gain "
+                "margin %.1f dB at %.0f Hz\n\n",
+                o.compensator.c_str(), an.alpha.crossover_hz, an.alpha.phase_margin_deg, an.alpha.gain_margin_db,
                 an.alpha.phase_crossover_hz);
     std::printf("RMS tracking error [urad] (command - PSD reading; paper's Table 1 in brackets)\n\n");
     std::printf("| weighting | alpha RMS | beta RMS |\n|---|---|---|\n");
