@@ -166,9 +166,8 @@ const std::vector<Key>& keys() {
        false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) { c.weights = parse_weights(v, w, &c.weights_name); }},
       {"compensator", "NAME",
-       "pointing-loop compensators: default (30 Hz crossover, for about 1 kHz and up) or "
-       "low-rate (2.5 Hz crossover with a notch on the tilt mode, for 100 .. 500 Hz and delays "
-       "of several samples) (default: default)",
+       "pointing-loop compensators: default (30 Hz crossover, for 1 kHz and up) or low-rate "
+       "(2.5 Hz, for 100 .. 500 Hz; design.hpp) (default: default)",
        false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) {
          std::string allowed;
