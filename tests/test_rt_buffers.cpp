@@ -331,6 +331,7 @@ void latest_value_stress(std::uint64_t n, std::uint64_t min_fresh) {
   std::uint64_t flag_wrong = 0;
   std::uint64_t fresh_reads = 0;
   std::uint64_t reads = 0;
+  unsigned stale_run = 0;  // reads in a row without a new value
   S v{};
   go.store(true, std::memory_order_release);
   for (;;) {
@@ -346,7 +347,16 @@ void latest_value_stress(std::uint64_t n, std::uint64_t min_fresh) {
     if (c < last) ++backwards;
     // A new value must be newer than the previous read; no new value must repeat it.
     if (fresh ? !(c > last) : c != last) ++flag_wrong;
-    if (fresh) fresh_seen.store(++fresh_reads, std::memory_order_relaxed);
+    if (fresh) {
+      fresh_seen.store(++fresh_reads, std::memory_order_relaxed);
+      stale_run = 0;
+    } else if (++stale_run == 64U) {
+      // Sharing one core with the writer (a loaded or 1-CPU machine), a reader that never
+      // yields spins away its whole time slice and sees one new value per slice; give the
+      // writer the core back. With a core each, yield returns at once.
+      stale_run = 0;
+      std::this_thread::yield();
+    }
     last = c;
     if (writer_done) break;
   }
