@@ -15,6 +15,7 @@
 #include <system_error>
 
 #include "bus.hpp"
+#include "primap/experiment_weights.hpp"
 
 namespace primap {
 namespace rt {
@@ -328,13 +329,15 @@ std::vector<std::string> compensator_names() {
 std::array<double, 6> parse_weights(const std::string& text, const std::string& where,
                                     std::string* name) {
   std::array<double, 6> w{};
-  if (text == "Wa") {
-    w = {1, 1, 1, 1, 1, 1};
-  } else if (text == "Wb") {
-    w = {2, 1, 2, 1, 2, 1};
-  } else if (text == "Wc") {
-    w = {1, 2, 1, 2, 1, 2};
-  } else {
+  for (const primap::ExperimentWeighting e : primap::kExperimentWeightings) {
+    if (text == primap::to_string(e)) {
+      const Eigen::Matrix<double, 6, 1> d = primap::experiment_weight_diagonal(e);
+      for (std::size_t i = 0; i < 6; ++i) w[i] = d(static_cast<Eigen::Index>(i));
+      if (name != nullptr) *name = text;
+      return w;
+    }
+  }
+  {
     const std::string allowed =
         "allowed: Wa, Wb, Wc or six comma-separated finite numbers > 0 (w1,...,w6)";
     std::vector<std::string> parts;
@@ -360,8 +363,6 @@ std::array<double, 6> parse_weights(const std::string& text, const std::string& 
     if (name != nullptr) *name = "custom";
     return w;
   }
-  if (name != nullptr) *name = text;
-  return w;
 }
 
 DaemonConfig parse_daemon_config(const std::vector<std::string>& args) {
