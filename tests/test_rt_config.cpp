@@ -61,6 +61,7 @@ TEST(RtConfig, DefaultsMatchTheIssueContract) {
   EXPECT_EQ(c.status_channel, "PRIMAP_STATUS");
   EXPECT_DOUBLE_EQ(c.rate_hz, 2000.0);
   EXPECT_EQ(c.priority, 80);
+  EXPECT_EQ(c.rx_priority, 70);  // resolved: priority - 10
   EXPECT_EQ(c.cpu, -1);
   EXPECT_FALSE(c.allow_degraded);
   EXPECT_EQ(c.command, CommandSource::spiral);
@@ -71,6 +72,7 @@ TEST(RtConfig, DefaultsMatchTheIssueContract) {
   EXPECT_DOUBLE_EQ(c.spiral_duration_s, 16.0);
   EXPECT_DOUBLE_EQ(c.duration_s, 0.0);
   EXPECT_EQ(c.stale_after_us, 2000);
+  EXPECT_DOUBLE_EQ(c.keep_state_within_ms, 20.0);
   EXPECT_EQ(c.summary_json, "");
   EXPECT_EQ(c.status_polls, 1);
   EXPECT_EQ(c.safe_frames, 3);
@@ -86,12 +88,13 @@ TEST(RtConfig, EveryFlagIsApplied) {
   const DaemonConfig c = parse({"--bus", "socketcan:vcan0", "--bus-format", "classic",
                                 "--lcm-url", "udpm://239.255.76.67:7668?ttl=0", "--psd-channel", "P",
                                 "--command-channel", "C", "--status-channel", "S", "--rate", "1000",
-                                "--priority", "42", "--allow-degraded", "--warmup-s", "0.25",
+                                "--priority", "42", "--rx-priority", "41", "--allow-degraded",
+                                "--warmup-s", "0.25",
                                 "--weights", "Wb", "--command", "lcm", "--spiral-amplitude-urad", "250",
                                 "--spiral-turns", "3", "--spiral-duration-s", "8", "--hold-alpha-urad",
                                 "-10", "--hold-beta-urad", "20", "--step-alpha-urad", "30",
                                 "--step-beta-urad", "-40", "--step-time-s", "2", "--stale-after-us",
-                                "3000", "--status-polls", "0", "--safe-frames", "5", "--duration", "2.5",
+                                "3000", "--keep-state-within-ms", "7.5", "--status-polls", "0", "--safe-frames", "5", "--duration", "2.5",
                                 "--summary-json", "/tmp/s.json", "--log-file", "/tmp/l.csv",
                                 "--status-every", "4", "--selftest-rt-alloc", "--compensator", "default"});
   EXPECT_EQ(c.bus, "socketcan:vcan0");
@@ -103,6 +106,7 @@ TEST(RtConfig, EveryFlagIsApplied) {
   EXPECT_DOUBLE_EQ(c.rate_hz, 1000.0);
   EXPECT_EQ(c.period_ns(), 1000000);
   EXPECT_EQ(c.priority, 42);
+  EXPECT_EQ(c.rx_priority, 41);
   EXPECT_TRUE(c.allow_degraded);
   EXPECT_EQ(c.warmup_cycles(), 250);
   EXPECT_EQ(c.weights_name, "Wb");
@@ -116,6 +120,7 @@ TEST(RtConfig, EveryFlagIsApplied) {
   EXPECT_DOUBLE_EQ(c.step_beta_urad, -40.0);
   EXPECT_DOUBLE_EQ(c.step_time_s, 2.0);
   EXPECT_EQ(c.stale_after_us, 3000);
+  EXPECT_DOUBLE_EQ(c.keep_state_within_ms, 7.5);
   EXPECT_EQ(c.status_polls, 0);
   EXPECT_EQ(c.safe_frames, 5);
   EXPECT_DOUBLE_EQ(c.duration_s, 2.5);
@@ -171,11 +176,11 @@ TEST(RtConfig, HelpWinsOverEverythingElse) {
   EXPECT_TRUE(parse({"-h"}).help);
   const std::string u = primap::rt::daemon_usage();
   for (const char* key : {"--bus", "--bus-format", "--lcm-url", "--psd-channel", "--command-channel",
-                          "--status-channel", "--rate", "--priority", "--cpu", "--allow-degraded",
+                          "--status-channel", "--rate", "--priority", "--rx-priority", "--cpu", "--allow-degraded",
                           "--warmup-s", "--weights", "--compensator", "--command",
                           "--spiral-amplitude-urad", "--spiral-turns", "--spiral-duration-s",
                           "--hold-alpha-urad", "--hold-beta-urad", "--step-alpha-urad",
-                          "--step-beta-urad", "--step-time-s", "--stale-after-us", "--status-polls",
+                          "--step-beta-urad", "--step-time-s", "--stale-after-us", "--keep-state-within-ms", "--status-polls",
                           "--safe-frames", "--duration", "--summary-json", "--log-file",
                           "--status-every", "--selftest-rt-alloc", "--config", "--help"}) {
     EXPECT_THAT(u, HasSubstr(std::string(key) + " ")) << key;
@@ -234,6 +239,10 @@ TEST(RtConfig, EveryBadValueNamesTheKeyTheValueAndWhatIsAllowed) {
       {{"--step-alpha-urad", "x"}, {"--step-alpha-urad = 'x'", "not a number"}},
       {{"--step-beta-urad", "9999"}, {"--step-beta-urad = '9999'", "out of range"}},
       {{"--step-time-s", "-0.5"}, {"--step-time-s = '-0.5'", "allowed: 0 .. 1000000 [s]"}},
+      {{"--rx-priority", "99"}, {"--rx-priority = '99'", "allowed: integer 0 .. 98"}},
+      {{"--rx-priority", "80"}, {"--rx-priority = '80'", "must be below --priority (80)", "allowed: 0 .. 79"}},
+      {{"--keep-state-within-ms", "-1"}, {"--keep-state-within-ms = '-1'", "allowed: 0 .. 10000 [ms]"}},
+      {{"--keep-state-within-ms", "inf"}, {"--keep-state-within-ms = 'inf'", "not a finite number"}},
       {{"--stale-after-us", "0"}, {"--stale-after-us = '0'", "allowed: integer 1 .. 10000000 [us]"}},
       {{"--status-polls", "7"}, {"--status-polls = '7'", "allowed: integer 0 .. 6"}},
       {{"--safe-frames", "0"}, {"--safe-frames = '0'", "allowed: integer 1 .. 100"}},
@@ -266,6 +275,21 @@ TEST(RtConfig, StructuralErrors) {
   EXPECT_THAT(error_of({"--bus", "udp:1", "--bus-format", "classic", "--status-polls", "2"}),
               HasSubstr("--status-polls = '2': the classic command pair carries at most 1 status "
                         "request per cycle"));
+}
+
+TEST(RtConfig, ReceiveThreadPriorityFollowsTheRealTimePriority) {
+  // Unset: 10 below --priority, or 1 below it when that would leave none; always below it.
+  for (int p = 1; p <= 99; ++p) {
+    const DaemonConfig c = parse({"--bus", "udp:1", "--priority", std::to_string(p)});
+    EXPECT_EQ(c.rx_priority, p > 10 ? p - 10 : p - 1) << "priority " << p;
+    EXPECT_LT(c.rx_priority, c.priority);
+    EXPECT_GE(c.rx_priority, 0);
+  }
+  // Explicit values are kept, in either order of the flags; 0 = normal scheduling.
+  EXPECT_EQ(parse({"--bus", "udp:1", "--rx-priority", "0"}).rx_priority, 0);
+  EXPECT_EQ(parse({"--bus", "udp:1", "--rx-priority", "20", "--priority", "30"}).rx_priority, 20);
+  EXPECT_THAT(error_of({"--bus", "udp:1", "--rx-priority", "30", "--priority", "30"}),
+              HasSubstr("--rx-priority = '30': must be below --priority (30)"));
 }
 
 TEST(RtConfig, CpuMustBeAvailableToTheProcess) {

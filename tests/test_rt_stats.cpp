@@ -192,6 +192,9 @@ TEST(Summary, JsonCarriesTheContractKeys) {
   loop.stale_samples = 17;
   loop.invalid_samples = 1;
   loop.write_errors = 3;
+  loop.resumes = 5;
+  loop.restarts = 2;
+  loop.kept_state_resumes = 3;
   for (std::int64_t v : {12000, 15000, 9000, 30000}) loop.wake_latency_ns.add(v);  // ns
   for (std::int64_t v : {2500, 2600, 4000}) loop.compute_ns.add(v);
   loop.alpha_error_rad.add(2e-6);
@@ -214,6 +217,11 @@ TEST(Summary, JsonCarriesTheContractKeys) {
   EXPECT_THAT(j, HasSubstr("\"stale_samples\": 17"));
   EXPECT_THAT(j, HasSubstr("\"invalid_samples\": 7"));  // 1 RT + 5 rejected + 1 undecodable
   EXPECT_THAT(j, HasSubstr("\"write_errors\": 3"));
+  EXPECT_THAT(j, HasSubstr("\"resumes\": 5"));
+  EXPECT_THAT(j, HasSubstr("\"restarts\": 2"));
+  EXPECT_THAT(j, HasSubstr("\"kept_state_resumes\": 3"));
+  EXPECT_THAT(j, HasSubstr("\"rx_sched_fifo\": false"));
+  EXPECT_THAT(j, HasSubstr("\"keep_state_within_ms\": 0"));
   EXPECT_THAT(j, HasSubstr("\"min\": 9.000"));
   EXPECT_THAT(j, HasSubstr("\"avg\": 16.500"));
   EXPECT_THAT(j, HasSubstr("\"max\": 30.000"));
@@ -231,6 +239,7 @@ TEST(Summary, JsonCarriesTheContractKeys) {
   EXPECT_EQ(j.substr(j.size() - 2), "}\n");
   const std::string t = primap::rt::format_summary_text(s);
   EXPECT_THAT(t, HasSubstr("cycles:           4321"));
+  EXPECT_THAT(t, HasSubstr("resumes 5: 2 restarts, 3 with kept state"));
   EXPECT_THAT(t, HasSubstr("DEGRADED: [mlockall failed]"));
   EXPECT_THAT(t, HasSubstr("000009 000001"));
 }
@@ -326,6 +335,26 @@ TEST(CyclePolicy, WhenSafeCommandsClearFaults) {
     EXPECT_FALSE(safe_command_clears_faults(word({{4, static_cast<std::uint8_t>(hard | kFaultEmergency)}}), true));
   }
   EXPECT_FALSE(safe_command_clears_faults(word({{0, kFaultCommandTimeout}}) | rt::kHardStopBit, true));
+}
+
+TEST(CyclePolicy, ResumeKeepsStateOnlyAfterAShortSensorOutage) {
+  using primap::rt::resume_mode;
+  using primap::rt::ResumeMode;
+  constexpr std::int64_t ms = 1000000;
+  // Short sensor-only outage after the loop had closed: keep, up to and including the limit.
+  EXPECT_EQ(resume_mode(true, true, 1, 20 * ms), ResumeMode::keep_state);
+  EXPECT_EQ(resume_mode(true, true, 5 * ms, 20 * ms), ResumeMode::keep_state);
+  EXPECT_EQ(resume_mode(true, true, 20 * ms, 20 * ms), ResumeMode::keep_state);
+  // Longer: restart.
+  EXPECT_EQ(resume_mode(true, true, 20 * ms + 1, 20 * ms), ResumeMode::restart);
+  EXPECT_EQ(resume_mode(true, true, 1000 * ms, 20 * ms), ResumeMode::restart);
+  // The first close (no state worth keeping), a fault or reject in the outage, an unknown
+  // outage start, or the rule switched off: restart.
+  EXPECT_EQ(resume_mode(false, true, 1 * ms, 20 * ms), ResumeMode::restart);
+  EXPECT_EQ(resume_mode(true, false, 1 * ms, 20 * ms), ResumeMode::restart);
+  EXPECT_EQ(resume_mode(true, true, -1, 20 * ms), ResumeMode::restart);
+  EXPECT_EQ(resume_mode(true, true, 0, 0), ResumeMode::restart);
+  static_assert(resume_mode(true, true, 0, 1) == ResumeMode::keep_state, "usable at compile time");
 }
 
 }  // namespace

@@ -138,6 +138,13 @@ const std::vector<Key>& keys() {
        [](DaemonConfig& c, const std::string& w, const std::string& v) {
          c.priority = static_cast<int>(to_integer(w, v, 1, 99, ""));
        }},
+      {"rx-priority", "N",
+       "SCHED_FIFO priority of the LCM receive thread (PSD samples, commands), 0 .. 98 and below "
+       "--priority; 0 = normal scheduling (default: --priority minus 10, i.e. 70)",
+       false,
+       [](DaemonConfig& c, const std::string& w, const std::string& v) {
+         c.rx_priority = static_cast<int>(to_integer(w, v, 0, 98, ""));
+       }},
       {"cpu", "N", "pin the real-time thread to CPU N (default: no affinity; -1 = none)", false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) {
          const int n = static_cast<int>(to_integer(w, v, -1, CPU_SETSIZE - 1, ""));
@@ -226,6 +233,13 @@ const std::vector<Key>& keys() {
        }},
       {"step-time-s", "T", "step instant after the loop closes [s], 0 .. 1e6 (default 1)", false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) { c.step_time_s = to_number(w, v, 0, 1e6, "[s]"); }},
+      {"keep-state-within-ms", "MS",
+       "resume with the compensator states kept after a PSD outage no longer than this; longer "
+       "ones restart them [ms], 0 .. 10000, 0 = always restart (default 20)",
+       false,
+       [](DaemonConfig& c, const std::string& w, const std::string& v) {
+         c.keep_state_within_ms = to_number(w, v, 0, 10000, "[ms]");
+       }},
       {"stale-after-us", "US",
        "a PSD sample older than this is stale -> safe output [us], 1 .. 10000000 (default 2000)", false,
        [](DaemonConfig& c, const std::string& w, const std::string& v) {
@@ -300,9 +314,16 @@ void read_config_file(DaemonConfig& c, const std::string& path) {
   }
 }
 
-void validate_combination(const DaemonConfig& c) {
+void validate_combination(DaemonConfig& c) {
   if (c.bus.empty()) {
     throw invalid_argument("--bus: required; allowed: socketcan:IFACE (e.g. socketcan:vcan0) or udp:PORT");
+  }
+  if (c.rx_priority < 0) c.rx_priority = c.priority > 10 ? c.priority - 10 : c.priority - 1;
+  if (c.rx_priority >= c.priority) {
+    throw invalid_argument("--rx-priority = '" + std::to_string(c.rx_priority) +
+                           "': must be below --priority (" + std::to_string(c.priority) +
+                           ") so that the real-time thread preempts the receive thread; allowed: 0 .. " +
+                           std::to_string(c.priority - 1));
   }
   if (c.bus_format == FrameFormat::classic && c.status_polls > 1) {
     throw invalid_argument("--status-polls = '" + std::to_string(c.status_polls) +

@@ -50,6 +50,12 @@ struct DaemonConfig {
   double rate_hz = 2000.0;       ///< `--rate` [Hz] loop rate, 10..20000 (paper: 2 kHz)
   int priority = 80;             ///< `--priority` SCHED_FIFO priority 1..99
   int cpu = -1;                  ///< `--cpu` CPU to pin the RT thread to; -1: no affinity
+  /// `--rx-priority` SCHED_FIFO priority of the LCM receive thread, 0..98 and below `priority`;
+  /// 0: normal scheduling; -1 (default): `priority` - 10 (`priority` - 1 when that is <= 10),
+  /// resolved by the parser, so 70 with the default `priority`. The PSD path must keep up too:
+  /// a receive thread under normal scheduling on a loaded host delivers samples late and the
+  /// loop sees them stale.
+  int rx_priority = -1;
   bool allow_degraded = false;   ///< `--allow-degraded`: run without SCHED_FIFO / mlockall
   double warmup_s = 0.5;         ///< `--warmup-s` [s] cycles before steady state (stats, alloc probe)
 
@@ -67,6 +73,11 @@ struct DaemonConfig {
   double step_beta_urad = 0.0;           ///< `--step-beta-urad` [urad]
   double step_time_s = 1.0;              ///< `--step-time-s` [s] step instant after loop start
   std::int64_t stale_after_us = 2000;    ///< `--stale-after-us` [us] oldest usable PSD sample
+  /// `--keep-state-within-ms` [ms] after a sensor-only outage no longer than this, the loop
+  /// resumes with the compensator states it had (rt_policy.hpp resume_mode); longer outages
+  /// restart them. 0: always restart. Default 20 ms (40 cycles at 2 kHz, a third of the
+  /// 15.85 Hz tilt mode's period).
+  double keep_state_within_ms = 20.0;
 
   // --- amplifier bus traffic ---
   int status_polls = 1;  ///< `--status-polls` status frames requested per cycle, 0..6 (protocol 6)

@@ -144,6 +144,9 @@ void* rt_main(void* arg) {
   bool have_lcm_command = false;
   bool closed = false;          // last cycle ran the controller
   bool ever_closed = false;     // startup: safe frames clear latched faults until the loop closes
+  std::int64_t safe_since_ns = -1;  // first safe cycle of the current outage
+  bool outage_sensor_only = true;   // every safe cycle of this outage was a stale/invalid sample
+  const auto keep_within_ns = static_cast<std::int64_t>(std::llround(cfg.keep_state_within_ms * 1e6));
   std::int64_t t0_ns = -1;      // command time origin: the first closed-loop cycle
   std::int64_t last_fresh_seq = -1;
   std::uint16_t seq = 0;
@@ -202,9 +205,17 @@ void* rt_main(void* arg) {
     }
     if (run) {
       if (!closed) {
-        // Bumpless (re)start: fresh compensator states, so the output starts from the zero
-        // current the safe frames held.
-        c.controller->reset();
+        // After a short sensor-only outage continue with the frozen compensator states; else a
+        // bumpless restart: fresh states, so the output starts from the zero current the safe
+        // frames held (rt_policy.hpp resume_mode).
+        const std::int64_t safe_for = safe_since_ns >= 0 ? wake - safe_since_ns : -1;
+        if (resume_mode(ever_closed, outage_sensor_only, safe_for, keep_within_ns) ==
+            ResumeMode::keep_state) {
+          ++st.kept_state_resumes;
+        } else {
+          c.controller->reset();
+          ++st.restarts;
+        }
         ++st.resumes;
         if (t0_ns < 0) {
           t0_ns = wake;
@@ -240,6 +251,11 @@ void* rt_main(void* arg) {
       }
     }
     if (!run) {
+      if (closed || safe_since_ns < 0) {  // first safe cycle of an outage
+        safe_since_ns = wake;
+        outage_sensor_only = true;
+      }
+      if (faults != 0 || (!stale && !invalid)) outage_sensor_only = false;  // fault or reject
       ++st.safe_cycles;
       flags |= rt_flags::safe_output;
       // Clear latched faults while safe: at start-up (leftovers of an earlier run; restarting
@@ -591,6 +607,21 @@ int run_daemon(const DaemonConfig& cfg) {
     summary.degraded_reasons.push_back(rep.message);
   }
   std::thread rx_thread(receive_main, lcm_rx.get(), shared.get());
+  if (cfg.rx_priority > 0) {
+    // Below the real-time thread, above everything under normal scheduling: PSD samples must
+    // reach the loop within --stale-after-us also on a loaded host.
+    sched_param sp{};
+    sp.sched_priority = cfg.rx_priority;
+    const int rc = pthread_setschedparam(rx_thread.native_handle(), SCHED_FIFO, &sp);
+    summary.rx_sched_fifo = rc == 0;
+    if (rc != 0) {
+      const std::string why = "LCM receive thread: SCHED_FIFO priority " + std::to_string(cfg.rx_priority) +
+                              " refused: " + std::strerror(rc) + " (normal scheduling)";
+      std::fprintf(stderr, "primap-rt-loop: WARNING: %s\n", why.c_str());
+      // Without FIFO for the real-time thread the run is degraded already; say it once.
+      if (rep.fifo) summary.degraded_reasons.push_back(why);
+    }
+  }
   std::thread pub_thread(publish_main, lcm_tx.get(), cfg.status_channel, shared.get(), log, &pub_counts);
   std::thread bus_thread(status_main, status_bus.get(), shared.get(), amp_stats.get());
 
@@ -636,8 +667,10 @@ int run_daemon(const DaemonConfig& cfg) {
   summary.compensator = cfg.compensator;
   summary.rate_hz = cfg.rate_hz;
   summary.priority = cfg.priority;
+  summary.rx_priority = cfg.rx_priority;
   summary.cpu = cfg.cpu;
   summary.stale_after_us = cfg.stale_after_us;
+  summary.keep_state_within_ms = cfg.keep_state_within_ms;
   summary.loop = loop_stats.get();
   summary.receive = rx_stats.get();
   summary.amplifiers = amp_stats.get();

@@ -68,5 +68,26 @@ constexpr bool safe_command_clears_faults(std::uint64_t packed, bool ever_closed
   return true;
 }
 
+/// How the loop closes again after safe cycles.
+enum class ResumeMode {
+  restart,     ///< controller reset(): fresh compensator states, output starts from zero current
+  keep_state,  ///< continue with the compensator states frozen when the loop went safe
+};
+
+/// The resume rule (docs/rt-loop.md, "Resuming"). Keep the frozen states only after a SHORT
+/// outage caused by the sensor alone (`sensor_only`: every safe cycle was a stale or invalid
+/// PSD sample, no amplifier fault, no controller reject) of at most `keep_within_ns` [ns] (the
+/// wall time from the first safe cycle to this one), and only once the loop has closed before:
+/// the plant has not gone far, and a restart would cost a re-convergence transient of several
+/// tenths of a second for a hiccup of a few ms. Any other outage restarts. keep_within_ns = 0
+/// always restarts.
+constexpr ResumeMode resume_mode(bool ever_closed, bool sensor_only, std::int64_t safe_for_ns,
+                                 std::int64_t keep_within_ns) noexcept {
+  return ever_closed && sensor_only && safe_for_ns >= 0 && safe_for_ns <= keep_within_ns &&
+                 keep_within_ns > 0
+             ? ResumeMode::keep_state
+             : ResumeMode::restart;
+}
+
 }  // namespace rt
 }  // namespace primap

@@ -169,6 +169,8 @@ std::string format_summary_json(const RunSummary& s) {
   j.i64("safe_cycles", l.safe_cycles);
   j.i64("closed_loop_cycles", l.closed_loop_cycles);
   j.i64("resumes", l.resumes);
+  j.i64("restarts", l.restarts);
+  j.i64("kept_state_resumes", l.kept_state_resumes);
   j.i64("saturated_cycles", l.saturated_cycles);
   j.i64("amplifier_fault_cycles", l.amplifier_fault_cycles);
   j.i64("controller_rejects", l.controller_rejects);
@@ -212,6 +214,7 @@ std::string format_summary_json(const RunSummary& s) {
     Json e("    ");
     e.boolean("memory_locked", s.memory_locked)
         .boolean("sched_fifo", s.sched_fifo)
+        .boolean("rx_sched_fifo", s.rx_sched_fifo)
         .boolean("cpu_pinned", s.cpu_pinned)
         .boolean("degraded", !s.degraded_reasons.empty())
         .raw("degraded_reasons",
@@ -230,8 +233,10 @@ std::string format_summary_json(const RunSummary& s) {
         .str("compensator", s.compensator)
         .dbl("rate_hz", s.rate_hz, "%.6g")
         .i64("priority", s.priority)
+        .i64("rx_priority", s.rx_priority)
         .i64("cpu", s.cpu)
-        .i64("stale_after_us", s.stale_after_us);
+        .i64("stale_after_us", s.stale_after_us)
+        .dbl("keep_state_within_ms", s.keep_state_within_ms, "%.6g");
     j.raw("config", c.done("  "));
   }
   return j.done("") + "\n";
@@ -250,7 +255,8 @@ std::string format_summary_text(const RunSummary& s) {
   line("primap-rt-loop summary (%s, %s, %.6g Hz, weights %s, command %s)\n", s.bus.c_str(),
        s.bus_format.c_str(), s.rate_hz, s.weights_name.c_str(), s.command.c_str());
   if (s.degraded_reasons.empty()) {
-    line("  real-time:        SCHED_FIFO %d, memory locked%s, rt thread tid %ld\n", s.priority,
+    line("  real-time:        SCHED_FIFO %d (LCM receive thread %s), memory locked%s, rt thread tid %ld\n",
+         s.priority, s.rx_sched_fifo ? ("SCHED_FIFO " + std::to_string(s.rx_priority)).c_str() : "normal",
          s.cpu_pinned ? (", cpu " + std::to_string(s.cpu)).c_str() : "", s.rt_tid);
   } else {
     t += "  real-time:        DEGRADED:";
@@ -258,10 +264,12 @@ std::string format_summary_text(const RunSummary& s) {
     line("; rt thread tid %ld\n", s.rt_tid);
   }
   line("  run time:         %.3f s\n", s.run_time_s);
-  line("  cycles:           %lld (warm-up %lld, closed loop %lld, safe %lld, resumes %lld)\n",
+  line("  cycles:           %lld (warm-up %lld, closed loop %lld, safe %lld, resumes %lld: "
+       "%lld restarts, %lld with kept state)\n",
        static_cast<long long>(l.cycles), static_cast<long long>(l.warmup_cycles),
        static_cast<long long>(l.closed_loop_cycles), static_cast<long long>(l.safe_cycles),
-       static_cast<long long>(l.resumes));
+       static_cast<long long>(l.resumes), static_cast<long long>(l.restarts),
+       static_cast<long long>(l.kept_state_resumes));
   line("  overruns:         %lld\n", static_cast<long long>(l.overruns));
   line("  stale samples:    %lld cycles\n", static_cast<long long>(l.stale_samples));
   line("  invalid samples:  %lld (receive: %lld rejected, %lld undecodable; real-time re-check: %lld)\n",

@@ -39,7 +39,9 @@ struct LoopStats {
   std::int64_t controller_rejects = 0;  ///< cycles the controller rejected (non-finite / overflow)
   std::int64_t safe_cycles = 0;         ///< cycles that sent the zero-current command
   std::int64_t closed_loop_cycles = 0;  ///< cycles that sent controller output
-  std::int64_t resumes = 0;             ///< transitions safe -> closed loop (compensators reset)
+  std::int64_t resumes = 0;             ///< transitions safe -> closed loop (restarts + kept)
+  std::int64_t restarts = 0;            ///< ... of them with fresh compensator states (reset())
+  std::int64_t kept_state_resumes = 0;  ///< ... of them after a short sensor outage, states kept
   std::int64_t saturated_cycles = 0;    ///< closed-loop cycles with a limited output
   std::int64_t write_errors = 0;        ///< bus writes refused (EAGAIN/ENOBUFS or other), not retried
   std::int64_t telemetry_drops = 0;     ///< telemetry records lost on a full SPSC ring
@@ -91,11 +93,14 @@ struct RunSummary {
   std::string compensator;
   double rate_hz = 0.0;
   int priority = 0;
+  int rx_priority = 0;
   int cpu = -1;
   std::int64_t stale_after_us = 0;
+  double keep_state_within_ms = 0.0;
   // environment
   bool memory_locked = false;
   bool sched_fifo = false;
+  bool rx_sched_fifo = false;  ///< the LCM receive thread runs SCHED_FIFO at rx_priority
   bool cpu_pinned = false;
   std::vector<std::string> degraded_reasons;  ///< empty: not degraded
   long rt_tid = 0;

@@ -28,11 +28,15 @@ add_test(NAME integration_closed_loop_udp
 add_test(NAME integration_stale_psd_udp
   COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/stale_psd_udp.sh
     --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --out ${CMAKE_CURRENT_BINARY_DIR}/stale_psd_udp)
+add_test(NAME integration_short_outage_udp
+  COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/short_outage_udp.sh
+    --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --out ${CMAKE_CURRENT_BINARY_DIR}/short_outage_udp)
 add_test(NAME integration_sigterm_zero_udp
   COMMAND ${primap_it_wrap} ${CMAKE_CURRENT_SOURCE_DIR}/sigterm_zero_udp.sh
     --daemon "${primap_it_daemon}" --sim ${primap_it_sim} --dump ${primap_it_dump}
     --out ${CMAKE_CURRENT_BINARY_DIR}/sigterm_zero_udp)
-set_tests_properties(integration_closed_loop_udp integration_stale_psd_udp integration_sigterm_zero_udp
+set_tests_properties(integration_closed_loop_udp integration_stale_psd_udp integration_short_outage_udp
+  integration_sigterm_zero_udp
   PROPERTIES LABELS integration TIMEOUT 180 RESOURCE_LOCK primap_rt)
 
 # The same closed loop over socketcan:vcan0 (tests/vcan/closed_loop.sh): natively where

@@ -57,6 +57,9 @@ for axis in ("alpha", "beta"):
     check(d >= 5.0 * b, f"{axis}: the output really was safe, the plant fell away ({d:.1f} >= 5 x {b:.3f} urad)")
     check(after["samples"] > 0.5 * rate * 1.5 and a <= max(3.0 * b, 15.0), f"{axis} tracking resumed: {a:.3f} <= max(3 x {b:.3f}, 15) urad")
 check(daemon["resumes"] >= 1, f"daemon resumed closed loop {daemon['resumes']} times")
+check(daemon["restarts"] >= 2 and daemon["config"]["keep_state_within_ms"] < 1000 * pause_for,
+      f"the 1 s outage restarted the compensators ({daemon['restarts']} restarts with the first close; "
+      f"{daemon['kept_state_resumes']} short outages resumed with the states kept)")
 check(sim["watchdog_trips"] <= 1, f"watchdog tripped {sim['watchdog_trips']} times (safe commands keep it fed)")
 check(sim["last_dac"] == [0] * 6 and not sim["last_command"]["enable"], f"safe command in force at the end: {sim['last_dac']}")
 PY
