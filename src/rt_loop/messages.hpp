@@ -293,18 +293,30 @@ class SequenceGate {
   std::uint64_t resyncs_ = 0;
 };
 
-/// Receive-thread validator of PSD samples: check_psd_sample() then the sequence gate (only
-/// messages that pass every other check reach the gate, so rejects never advance it).
-class PsdSampleValidator {
+namespace detail {
+inline MessageCheck check_message(const PsdSample& s, const MessageLimits& l, std::int64_t now_us) noexcept {
+  return check_psd_sample(s, l, now_us);
+}
+inline MessageCheck check_message(const PointingCommand& c, const MessageLimits& l,
+                                  std::int64_t now_us) noexcept {
+  return check_pointing_command(c, l, now_us);
+}
+}  // namespace detail
+
+/// Receive-thread validator of one message stream: the content and age check of its type
+/// (check_psd_sample() or check_pointing_command()), then the sequence gate. Only messages that
+/// pass every other check reach the gate, so rejects never advance it.
+template <typename Message>
+class MessageValidator {
  public:
   /// Throws primap::invalid_argument when `limits` fails validate_limits().
-  explicit PsdSampleValidator(const MessageLimits& limits = MessageLimits{})
+  explicit MessageValidator(const MessageLimits& limits = MessageLimits{})
       : limits_((validate_limits(limits), limits)), gate_(limits.resync_after) {}
 
-  /// \param now_us [us] receiver's CLOCK_MONOTONIC. ok: `s` may be handed to the RT thread.
-  MessageCheck check(const PsdSample& s, std::int64_t now_us) noexcept {
-    const MessageCheck c = check_psd_sample(s, limits_, now_us);
-    return c != MessageCheck::ok ? c : gate_.pass(s.seq);
+  /// \param now_us [us] receiver's CLOCK_MONOTONIC. ok: `m` may be handed to the RT thread.
+  MessageCheck check(const Message& m, std::int64_t now_us) noexcept {
+    const MessageCheck c = detail::check_message(m, limits_, now_us);
+    return c != MessageCheck::ok ? c : gate_.pass(m.seq);
   }
 
   const MessageLimits& limits() const noexcept { return limits_; }
@@ -316,27 +328,8 @@ class PsdSampleValidator {
   SequenceGate gate_;
 };
 
-/// Receive-thread validator of pointing commands: check_pointing_command() then the sequence.
-class CommandValidator {
- public:
-  /// Throws primap::invalid_argument when `limits` fails validate_limits().
-  explicit CommandValidator(const MessageLimits& limits = MessageLimits{})
-      : limits_((validate_limits(limits), limits)), gate_(limits.resync_after) {}
-
-  /// \param now_us [us] receiver's CLOCK_MONOTONIC. ok: `c` may be handed to the RT thread.
-  MessageCheck check(const PointingCommand& c, std::int64_t now_us) noexcept {
-    const MessageCheck r = check_pointing_command(c, limits_, now_us);
-    return r != MessageCheck::ok ? r : gate_.pass(c.seq);
-  }
-
-  const MessageLimits& limits() const noexcept { return limits_; }
-  SequenceGate& sequence() noexcept { return gate_; }
-  const SequenceGate& sequence() const noexcept { return gate_; }
-
- private:
-  MessageLimits limits_;
-  SequenceGate gate_;
-};
+using PsdSampleValidator = MessageValidator<PsdSample>;
+using CommandValidator = MessageValidator<PointingCommand>;
 
 // ---- conversions between the LCM classes and the plain structs (field by field) ----
 
