@@ -59,6 +59,7 @@ endif()
 if(TARGET primap_rt_daemon)  # primap-rt-loop's configuration and statistics (src/rt_loop)
   primap_add_gtest(test_rt_config SOURCES test_rt_config.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
   primap_add_gtest(test_rt_stats SOURCES test_rt_stats.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+  primap_add_gtest(test_controller_setup SOURCES test_controller_setup.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
 endif()
 if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-write syscalls in the RT thread
   set(primap_rt_timing_sim)

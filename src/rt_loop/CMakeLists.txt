@@ -52,20 +52,20 @@ target_include_directories(primap_bus PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(primap_bus PUBLIC cxx_std_17)
 target_link_libraries(primap_bus PUBLIC primap::primap PRIVATE primap_warnings)
 # --- daemon ---
-# primap-rt-loop (docs/rt-loop.md): configuration, summary and RT-environment code in a static
+# primap-rt-loop (docs/rt-loop.md): configuration, controller set-up, summary and RT-environment code in a static
 # library the unit tests link too; the executable adds main and the allocation probe (which
 # replaces malloc, so it belongs to the executable only).
 find_package(Threads REQUIRED)
 add_library(primap_rt_daemon STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/config.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/summary.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/controller_setup.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/rt_thread.cpp)
 target_include_directories(primap_rt_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(primap_rt_daemon PUBLIC primap::primap primap_bus primap_rt_messages Threads::Threads
   PRIVATE primap_warnings)
 add_executable(primap-rt-loop
   ${CMAKE_CURRENT_SOURCE_DIR}/primap_rt_loop.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/controller_setup.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/alloc_probe.cpp)
 target_link_libraries(primap-rt-loop PRIVATE primap_rt_daemon primap_bus primap_rt_messages primap_warnings)
 install(TARGETS primap-rt-loop)
