@@ -234,6 +234,35 @@ TEST(ExperimentTool, JsonMatchesTheLibraryRun) {
   EXPECT_EQ(r.out.substr(r.out.size() - 2), "}\n");
 }
 
+TEST(ExperimentTool, LowRateCompensatorRunsTheLowRateDesign) {
+  // The offline reference of the daemon's low-rate runs (tests/vcan): same numbers as the
+  // library run with design.hpp's low-rate design at the same rate.
+  const ToolRun r = run_tool("--json --duration 4 --seed 5 --rate 200 --compensator low-rate");
+  ASSERT_EQ(r.status, 0) << r.out;
+  ExperimentConfig cfg;
+  cfg.duration_s = 4.0;
+  cfg.plant.seed = 5;
+  cfg.plant.loop_rate_hz = 200.0;
+  cfg.design = primap::low_rate_pointing_loop_design(cfg.plant);
+  const auto lib = primap::run_paper_experiment(cfg);
+  const char* names[3] = {"Wa", "Wb", "Wc"};
+  for (std::size_t w = 0; w < 3; ++w) {
+    EXPECT_NEAR(json_number(r.out, names[w], "alpha_rms_urad"), lib[w].alpha_rms_urad, 1e-6);
+    EXPECT_NEAR(json_number(r.out, names[w], "beta_rms_urad"), lib[w].beta_rms_urad, 1e-6);
+  }
+  EXPECT_THAT(r.out, HasSubstr("\"compensator\": \"low-rate\""));
+  EXPECT_NEAR(json_number(r.out, "loop", "crossover_hz"), 2.5, 0.01);
+  EXPECT_NEAR(json_number(r.out, "design", "notch_hz"), primap::tilt_mode_hz(cfg.plant), 1e-3);
+  // The default design at the same rate is another loop.
+  const ToolRun d = run_tool("--json --duration 4 --seed 5 --rate 200");
+  ASSERT_EQ(d.status, 0) << d.out;
+  EXPECT_THAT(d.out, HasSubstr("\"compensator\": \"default\""));
+  EXPECT_GT(std::fabs(json_number(d.out, "loop", "crossover_hz") - 2.5), 1.0);
+  const ToolRun bad = run_tool("--compensator Low-Rate");
+  EXPECT_EQ(bad.status, 2);
+  EXPECT_THAT(bad.out, HasSubstr("unknown compensator 'Low-Rate'; allowed: default, low-rate"));
+}
+
 TEST(ExperimentTool, TablePrintsThePapersValues) {
   const ToolRun r = run_tool("--duration 2");
   ASSERT_EQ(r.status, 0) << r.out;
