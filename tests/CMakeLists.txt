@@ -72,6 +72,12 @@ if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-writ
                    --out ${CMAKE_CURRENT_BINARY_DIR}/rt_timing)
   set_tests_properties(rt_timing PROPERTIES LABELS timing TIMEOUT 120 RUN_SERIAL TRUE)
 endif()
+if(TARGET primap-experiment)  # the Figure 4 plot script on the experiment's CSVs
+  add_test(NAME plot_figure4
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/plot_figure4_test.sh --experiment $<TARGET_FILE:primap-experiment>
+                   --script ${PROJECT_SOURCE_DIR}/tools/plot_figure4.py --out ${CMAKE_CURRENT_BINARY_DIR}/plot_figure4)
+  set_tests_properties(plot_figure4 PROPERTIES LABELS unit TIMEOUT 120)
+endif()
 # --- packaging ---
 add_test(NAME package_find_package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR} ${CMAKE_GENERATOR})

@@ -1,13 +1,14 @@
 #!/usr/bin/python3
 """Plot the paper's Figure 4 from primap-experiment's CSV files.
 
-Usage: plot_figure4.py CSV_DIR OUTPUT.png
+Usage: plot_figure4.py [--source TEXT] CSV_DIR OUTPUT.png
 
 CSV_DIR holds figure4_Wa.csv, figure4_Wb.csv and figure4_Wc.csv as written by
 `primap-experiment --csv CSV_DIR`. The figure is laid out like the paper's Figure 4: the tracking
 spirals (PSD outputs alpha, beta, starting at the centre) on the top row, the six strut inputs
 (100 x DAC word / 32767, percent) against time on the bottom row, one column per weighting
-(Wa, Wb, Wc from left to right). Needs python3-matplotlib (Debian); run it with /usr/bin/python3
+(Wa, Wb, Wc from left to right). --source names where the data came from in the title (default
+"primap-experiment"; tools/run-demo.sh says the daemon's closed loop). Needs python3-matplotlib (Debian); run it with /usr/bin/python3
 if another python3 comes first on PATH.
 """
 
@@ -54,10 +55,19 @@ def rms(values):
 
 
 def main(argv):
-    if len(argv) != 3 or argv[1] in ("-h", "--help"):
+    args = argv[1:]
+    if any(a in ("-h", "--help") for a in args):
         sys.stdout.write(__doc__)
-        return 0 if len(argv) == 2 else 2
-    csv_dir, output = argv[1], argv[2]
+        return 0
+    source = "primap-experiment"
+    if args[:1] == ["--source"]:
+        if len(args) < 2:
+            fail("--source needs a value (see --help)")
+        source, args = args[1], args[2:]
+    if len(args) != 2:
+        sys.stderr.write(__doc__)
+        return 2
+    csv_dir, output = args
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -100,7 +110,7 @@ def main(argv):
         bottom.grid(True, lw=0.3)
         bottom.legend(loc="lower left", fontsize=7, ncol=2)
     fig.suptitle("Tracking spirals (top) and strut inputs (bottom) when minimising the weighted "
-                 "joint displacements (simulated UW FJH, primap-experiment)")
+                 "joint displacements (simulated UW FJH, %s)" % source)
     fig.tight_layout(rect=(0, 0, 1, 0.965))  # room for the suptitle
     out_dir = os.path.dirname(output)
     if out_dir:

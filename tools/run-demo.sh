@@ -167,7 +167,8 @@ plot=$root/tools/plot_figure4.py
 py=/usr/bin/python3
 [[ -x $py ]] || py=python3
 if [[ -f $plot ]] && "$py" -c 'import matplotlib' 2>/dev/null; then
-  if "$py" "$plot" "$out" "$out/figure4.png" >"$out/plot.log" 2>&1; then
+  if "$py" "$plot" --source "primap-rt-loop + primap-hexapod-sim over $bus" "$out" "$out/figure4.png" \
+    >"$out/plot.log" 2>&1; then
     say "Figure 4 (from this run): $out/figure4.png"
   else
     say "plot failed: $(tail -n 3 "$out/plot.log")"
