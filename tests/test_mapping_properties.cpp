@@ -3,6 +3,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <primap/primap.hpp>
 #include <random>
 
@@ -265,6 +268,67 @@ TEST(MappingErrors, ForceConstructionMessages) {
   Mat6 Jm_def = J;
   Jm_def.row(1) = Jm_def.row(0);
   EXPECT_NO_THROW(FM(Jm_def, Mat6::Identity(), Mat4::Zero()));
+}
+
+// set_weights() reuses Jm+ and Ñm from the last J: through every case switch, with diagonal and
+// dense weights, it must give exactly the gains of a mapping constructed afresh (also under the
+// least-squares policy with a rank-deficient Jm, whose rank decision it keeps).
+TEST(VelocityMappingIdentity, SetWeightsEqualsFreshConstruction) {
+  auto rel_err = [](const auto& a, const auto& b) {
+    return (a - b).norm() / std::max(b.norm(), 1e-300);
+  };
+  std::mt19937_64 rng(21);
+  for (int trial = 0; trial < 20; ++trial) {
+    Mat6 J = random_J(rng);
+    primap::MappingOptions<double> opt;
+    if (trial % 5 == 4) {
+      J.row(1) = 2.0 * J.row(0);  // rank(Jm) = 1
+      opt.rank_policy = primap::RankPolicy::least_squares;
+    }
+    VM vm(J, Mat6::Identity(), Mat4::Zero(), opt);
+    for (int step = 0; step < 8; ++step) {
+      const bool diag = step % 2 == 0;
+      const int which = (trial + step) % 3;  // 0: Theorem 2.3, 1: 2.4, 2: 2.5
+      const Mat6 W1 = which == 2 ? Mat6::Zero() : Mat6(random_weight(rng, 6, diag));
+      const Mat4 W2 = which == 1 ? Mat4::Zero() : Mat4(random_weight(rng, 4, !diag));
+      ASSERT_EQ(vm.set_weights(W1, W2), primap::Status::ok) << trial << "/" << step;
+      const VM fresh(J, W1, W2, opt);
+      ASSERT_EQ(vm.solution_case(), fresh.solution_case());
+      ASSERT_EQ(vm.major_rank(), fresh.major_rank());
+      EXPECT_LE(rel_err(vm.major_gain(), fresh.major_gain()), 1e-14) << trial << "/" << step;
+      EXPECT_LE(rel_err(vm.joint_gain(), fresh.joint_gain()) , 1e-14) << trial << "/" << step;
+      EXPECT_LE(rel_err(vm.secondary_gain(), fresh.secondary_gain()), 1e-14) << trial << "/" << step;
+    }
+  }
+}
+
+// The gains of Theorems 2.3/2.4 come from a QR of W1 Ñm (full column rank when W1 is
+// nonsingular); an ill-conditioned but accepted W1 must still agree with the closed-form
+// weighted minimum-norm solution (Theorem 2.4, qd = 0), computed without any factorisation of
+// W1 Ñm. cond(W1) = 1e4 (so cond(W) = 1e8): measured worst error ~1e-13.
+TEST(VelocityMappingIdentity, IllConditionedWeightMatchesClosedForm) {
+  std::mt19937_64 rng(22);
+  double worst = 0.0;
+  for (int i = 0; i < 200; ++i) {
+    const Mat6 J = random_J(rng);
+    Vec6 d;
+    for (int k = 0; k < 6; ++k) d(k) = std::pow(10.0, -2.0 + 0.8 * k);  // 1e-2 .. 1e2
+    std::shuffle(d.data(), d.data() + 6, rng);
+    Mat6 W1 = d.asDiagonal();
+    if (i % 2 == 1) {  // rotate it: a dense weight of the same conditioning
+      const Mat6 Q = random_conditioned(rng, 6, 6, 1.0, 1.0);
+      W1 = Q * W1;
+    }
+    VM vm(J, W1, Mat4::Zero());
+    const Eigen::Vector2d vmd = random_vector(rng, 2);
+    const Vec6 q = vm.map(vmd, Vec4::Zero(), Vec6::Zero());
+    const Mat6 Winv = (W1.transpose() * W1).inverse();
+    const Eigen::Matrix<double, 2, 6> Jm = J.topRows<2>();
+    const Vec6 ref = Winv * Jm.transpose() * (Jm * Winv * Jm.transpose()).inverse() * vmd;
+    worst = std::max(worst, rel_err(q, ref));
+  }
+  std::printf("[ figures  ] cond(W1) = 1e4: worst relative error vs closed form %.3g\n", worst);
+  EXPECT_LE(worst, 1e-9);
 }
 
 TEST(MappingErrors, SetWeightsKeepsOldConfigurationOnFailure) {

@@ -133,8 +133,11 @@ class ForceMapping {
       Eigen::Matrix<Scalar, N + M2, M2> cm;
       cm.template topRows<N>().noalias() = W3 * jst;
       cm.template bottomRows<M2>() = W4;
+      // C has full column rank (its W4 block is nonsingular): QR, SVD only as the fallback.
+      // (Theorem 2.8's W3 Js^T may be rank-deficient, so it keeps the truncating SVD.)
       Eigen::Matrix<Scalar, M2, N + M2> c_pinv;
-      detail::pseudo_inverse<K>(cm, c_pinv, tol(N + M2, M2));
+      if (!detail::full_column_rank_pseudo_inverse(cm, c_pinv, tol(N + M2, M2)))
+        detail::pseudo_inverse<K>(cm, c_pinv, tol(N + M2, M2));
       f_m.noalias() = -(c_pinv.template leftCols<N>() * (W3 * jmt));
       f_t.noalias() = c_pinv.template leftCols<N>() * W3;
       f_s.noalias() = c_pinv.template rightCols<M2>() * W4;

@@ -134,9 +134,16 @@ class VelocityMapping {
 
   /// Replace both weights. noexcept and allocation-free (fixed-size SVDs on the stack).
   /// On failure returns why and keeps the previous weights, gains and case.
+  /// Jm+ and Ñm depend on J alone and are reused: only the weight-dependent factors are
+  /// recomputed (the rank decision on Jm stays that of the last set_jacobian()/constructor).
   Status set_weights(const JointWeight& W1, const SecondaryWeight& W2) noexcept {
     detail::Diagnostic d;
-    return configure(J_, W1, W2, d) ? Status::ok : d.status;
+    detail::WeightKind kinds[2];
+    return check_weights(W1, W2, d, kinds) &&
+                   configure_weights(J_, jm_pinv_, nm_, static_cast<Eigen::Index>(major_rank_), W1,
+                                     W2, kinds, d)
+               ? Status::ok
+               : d.status;
   }
 
   /// Replace the Jacobian (e.g. after a large pose change), keeping the weights.
@@ -186,17 +193,10 @@ class VelocityMapping {
       d = detail::Diagnostic{Status::non_finite_input, "J"};
       return false;
     }
-    const detail::WeightKind k1 = detail::classify_weight<K>(W1, options_.rank_tolerance, "W1", d);
-    if (k1 == detail::WeightKind::invalid) return false;
-    const detail::WeightKind k2 = detail::classify_weight<K>(W2, options_.rank_tolerance, "W2", d);
-    if (k2 == detail::WeightKind::invalid) return false;
-    if (k1 == detail::WeightKind::zero && k2 == detail::WeightKind::zero) {
-      d = detail::Diagnostic{Status::all_weights_zero, "W1 and W2"};
-      return false;
-    }
-
+    // The weights are checked first, so that their errors win over a rank problem of Jm.
+    detail::WeightKind kinds[2];
+    if (!check_weights(W1, W2, d, kinds)) return false;
     const MajorJacobian Jm = J.template topRows<M1>();
-    const SecondaryJacobian Js = J.template bottomRows<M2>();
     Eigen::Matrix<Scalar, N, M1> jm_pinv;
     NullBasis nm;  // Ñm: orthonormal columns spanning null(Jm); every solution is Jm+ vmd + Ñm z
     const auto info = detail::pinv_and_null_space<K>(Jm, jm_pinv, nm, tol(M1, N));
@@ -208,6 +208,35 @@ class VelocityMapping {
     }
     // Under RankPolicy::least_squares with rank < M1, Jm+ vmd is the minimum-norm least-squares
     // solution and Ñm spans the (larger) null space: all MDOF-least-squares q = Jm+ vmd + Ñm z.
+    return configure_weights(J, jm_pinv, nm, info.rank, W1, W2, kinds, d);
+  }
+
+  /// Classifies both weights (zero or nonsingular); false with `d` filled otherwise.
+  bool check_weights(const JointWeight& W1, const SecondaryWeight& W2, detail::Diagnostic& d,
+                     detail::WeightKind (&kinds)[2]) const noexcept {
+    const detail::WeightKind k1 = detail::classify_weight<K>(W1, options_.rank_tolerance, "W1", d);
+    if (k1 == detail::WeightKind::invalid) return false;
+    const detail::WeightKind k2 = detail::classify_weight<K>(W2, options_.rank_tolerance, "W2", d);
+    if (k2 == detail::WeightKind::invalid) return false;
+    if (k1 == detail::WeightKind::zero && k2 == detail::WeightKind::zero) {
+      d = detail::Diagnostic{Status::all_weights_zero, "W1 and W2"};
+      return false;
+    }
+    kinds[0] = k1;
+    kinds[1] = k2;
+    return true;
+  }
+
+  /// The gains of the case the weights select (`kinds` from check_weights()), from J's factors
+  /// (Jm+, Ñm, rank of Jm); commits J, the factors, the weights and the gains on success,
+  /// changes nothing on failure.
+  bool configure_weights(const TaskJacobian& J, const Eigen::Matrix<Scalar, N, M1>& jm_pinv,
+                         const NullBasis& nm, Eigen::Index major_rank, const JointWeight& W1,
+                         const SecondaryWeight& W2, const detail::WeightKind (&kinds)[2],
+                         detail::Diagnostic& d) noexcept {
+    const detail::WeightKind k1 = kinds[0];
+    const detail::WeightKind k2 = kinds[1];
+    const SecondaryJacobian Js = J.template bottomRows<M2>();
 
     MajorGain gm;
     JointGain gq;
@@ -224,8 +253,10 @@ class VelocityMapping {
       Eigen::Matrix<Scalar, N + M2, M1> b;
       b.template topRows<N>().noalias() = W1 * jm_pinv;
       b.template bottomRows<M2>().noalias() = W2 * (Js * jm_pinv);
+      // A has full column rank (W1 nonsingular, Ñm orthonormal): QR, SVD only as the fallback.
       Eigen::Matrix<Scalar, Eigen::Dynamic, N + M2, Eigen::ColMajor, N, N + M2> a_pinv;
-      detail::pseudo_inverse<K>(a, a_pinv, tol(N + M2, k));
+      if (!detail::full_column_rank_pseudo_inverse(a, a_pinv, tol(N + M2, k)))
+        detail::pseudo_inverse<K>(a, a_pinv, tol(N + M2, k));
       const Eigen::Matrix<Scalar, N, N + M2> nm_a_pinv = nm * a_pinv;
       gm = jm_pinv - nm_a_pinv * b;
       gq.noalias() = nm_a_pinv.template leftCols<N>() * W1;
@@ -234,8 +265,10 @@ class VelocityMapping {
       // Theorem 2.4, eq. (10): q = (Jm+ - Ñm (W1 Ñm)+ W1 Jm+) vmd + Ñm (W1 Ñm)+ W1 qd.
       c = SolutionCase::theorem_2_4;
       const detail::DynColMatrix<Scalar, N, N> a = W1 * nm;
+      // W1 Ñm has full column rank (W1 nonsingular, Ñm orthonormal): QR, SVD only as fallback.
       Eigen::Matrix<Scalar, Eigen::Dynamic, N, Eigen::ColMajor, N, N> a_pinv;
-      detail::pseudo_inverse<K>(a, a_pinv, tol(N, k));
+      if (!detail::full_column_rank_pseudo_inverse(a, a_pinv, tol(N, k)))
+        detail::pseudo_inverse<K>(a, a_pinv, tol(N, k));
       const Eigen::Matrix<Scalar, N, N> p = nm * a_pinv * W1;  // Ñm (W1 Ñm)+ W1
       gm = jm_pinv - p * jm_pinv;
       gq = p;
@@ -271,7 +304,7 @@ class VelocityMapping {
     W2_ = W2;
     jm_pinv_ = jm_pinv;
     nm_ = nm;
-    major_rank_ = static_cast<int>(info.rank);
+    major_rank_ = static_cast<int>(major_rank);
     gm_ = gm;
     gq_ = gq;
     gs_ = gs;

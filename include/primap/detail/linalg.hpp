@@ -10,6 +10,7 @@
 /// size combinations a user may instantiate.
 
 #include <Eigen/Core>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -85,11 +86,62 @@ RankInfo<typename InMatrix::Scalar> pseudo_inverse(const InMatrix& a, OutMatrix&
   return info;
 }
 
+/// Pseudo-inverse of a tall matrix (rows >= cols) expected to have full column rank, by
+/// Householder QR: a = Q R, a+ = R^-1 Q1^T (Q1: the first cols columns of Q). Backward stable
+/// like the SVD route and several times cheaper for the small sizes here. Returns false, with
+/// `out` unspecified, when R's diagonal does not confirm full column rank (min |R_ii| <=
+/// rel_tol * max |R_ii|) or the result is not finite: the caller then uses pseudo_inverse(),
+/// which truncates. With full column rank both give the same a+ up to rounding.
+template <typename InMatrix, typename OutMatrix>
+bool full_column_rank_pseudo_inverse(const InMatrix& a, OutMatrix& out,
+                                     typename InMatrix::Scalar rel_tol) noexcept {
+  using Scalar = typename InMatrix::Scalar;
+  using Tall = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor,
+                             InMatrix::MaxRowsAtCompileTime, InMatrix::MaxColsAtCompileTime>;
+  using Square = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor,
+                               InMatrix::MaxRowsAtCompileTime, InMatrix::MaxRowsAtCompileTime>;
+  const Eigen::Index m = a.rows();
+  const Eigen::Index n = a.cols();
+  out.resize(n, m);
+  if (n == 0) return true;
+  if (m < n) return false;
+  const Eigen::HouseholderQR<Tall> qr(a);
+  const auto r = qr.matrixQR().topLeftCorner(n, n);
+  const Scalar rmax = r.diagonal().cwiseAbs().maxCoeff();
+  const Scalar rmin = r.diagonal().cwiseAbs().minCoeff();
+  if (!(rmin > rel_tol * rmax)) return false;
+  Square q = Square::Identity(m, m);
+  q.applyOnTheLeft(qr.householderQ());
+  out = q.leftCols(n).transpose();
+  r.template triangularView<Eigen::Upper>().solveInPlace(out);
+  return out.allFinite();
+}
+
 /// Rank information only.
 template <int K, typename InMatrix>
 RankInfo<typename InMatrix::Scalar> rank_info(const InMatrix& a,
                                               typename InMatrix::Scalar rel_tol) noexcept {
-  if (a.rows() == 0 || a.cols() == 0) return RankInfo<typename InMatrix::Scalar>{};
+  using Scalar = typename InMatrix::Scalar;
+  if (a.rows() == 0 || a.cols() == 0) return RankInfo<Scalar>{};
+  // A square diagonal matrix (the usual weight) has singular values |a_ii|: no SVD needed.
+  if (a.rows() == a.cols()) {
+    bool diagonal = true;
+    for (Eigen::Index j = 0; j < a.cols() && diagonal; ++j)
+      for (Eigen::Index i = 0; i < a.rows(); ++i)
+        if (i != j && a(i, j) != Scalar(0)) {
+          diagonal = false;
+          break;
+        }
+    if (diagonal) {
+      RankInfo<Scalar> info;
+      const auto d = a.diagonal().cwiseAbs();
+      info.sigma_max = d.maxCoeff();
+      info.sigma_min = d.minCoeff();
+      info.threshold = rel_tol * info.sigma_max;
+      for (Eigen::Index i = 0; i < d.size(); ++i) info.rank += (d(i) > info.threshold) ? 1 : 0;
+      return info;
+    }
+  }
   return rank_of(padded_svd<K>(a, false), std::min(a.rows(), a.cols()), rel_tol);
 }
 
