@@ -27,18 +27,23 @@ Mat6 random_J(std::mt19937_64& rng) { return random_conditioned(rng, 6, 6, 0.5, 
 
 // Theorem 2.4 with qd = 0 is the weighted minimum-norm solution W^-1 Jm^T (Jm W^-1 Jm^T)^-1 vmd,
 // W = W1^T W1 (theorems.md): a closed form that uses neither null spaces nor pseudo-inverses.
+// Returns the mapping's relative error against it for a random vmd.
+double weighted_min_norm_error(const Mat6& J, const Mat6& W1, std::mt19937_64& rng) {
+  VM vm(J, W1, Mat4::Zero());
+  const Eigen::Vector2d vmd = random_vector(rng, 2);
+  const Vec6 q = vm.map(vmd, Vec4::Zero(), Vec6::Zero());
+  const Mat6 Winv = (W1.transpose() * W1).inverse();
+  const Eigen::Matrix<double, 2, 6> Jm = J.topRows<2>();
+  const Vec6 ref = Winv * Jm.transpose() * (Jm * Winv * Jm.transpose()).inverse() * vmd;
+  return rel_err(q, ref);
+}
+
 TEST(VelocityMappingIdentity, Theorem24WithZeroQdIsWeightedMinimumNorm) {
   std::mt19937_64 rng(1);
   for (int i = 0; i < 200; ++i) {
     const Mat6 J = random_J(rng);
     const Mat6 W1 = random_weight(rng, 6, i % 2 == 0);
-    VM vm(J, W1, Mat4::Zero());
-    const Eigen::Vector2d vmd = random_vector(rng, 2);
-    const Vec6 q = vm.map(vmd, Vec4::Zero(), Vec6::Zero());
-    const Mat6 Winv = (W1.transpose() * W1).inverse();
-    const Eigen::Matrix<double, 2, 6> Jm = J.topRows<2>();
-    const Vec6 ref = Winv * Jm.transpose() * (Jm * Winv * Jm.transpose()).inverse() * vmd;
-    ASSERT_LE(rel_err(q, ref), 1e-10) << i;
+    ASSERT_LE(weighted_min_norm_error(J, W1, rng), 1e-10) << i;
   }
 }
 
@@ -319,13 +324,7 @@ TEST(VelocityMappingIdentity, IllConditionedWeightMatchesClosedForm) {
       const Mat6 Q = random_conditioned(rng, 6, 6, 1.0, 1.0);
       W1 = Q * W1;
     }
-    VM vm(J, W1, Mat4::Zero());
-    const Eigen::Vector2d vmd = random_vector(rng, 2);
-    const Vec6 q = vm.map(vmd, Vec4::Zero(), Vec6::Zero());
-    const Mat6 Winv = (W1.transpose() * W1).inverse();
-    const Eigen::Matrix<double, 2, 6> Jm = J.topRows<2>();
-    const Vec6 ref = Winv * Jm.transpose() * (Jm * Winv * Jm.transpose()).inverse() * vmd;
-    worst = std::max(worst, rel_err(q, ref));
+    worst = std::max(worst, weighted_min_norm_error(J, W1, rng));
   }
   std::printf("[ figures  ] cond(W1) = 1e4: worst relative error vs closed form %.3g\n", worst);
   EXPECT_LE(worst, 1e-9);
