@@ -51,10 +51,11 @@ set(PRIMAP_TEST_OPTIMIZE "-O1" CACHE STRING
 separate_arguments(primap_test_optimize UNIX_COMMAND "${PRIMAP_TEST_OPTIMIZE}")
 set(primap_test_optimize "$<$<CONFIG:Release,RelWithDebInfo>:${primap_test_optimize}>")
 if(PRIMAP_TEST_PCH)
-  add_library(primap_test_pch STATIC test_pch.cpp)
+  add_library(primap_test_pch STATIC support/test_pch.cpp)
   target_link_libraries(primap_test_pch PRIVATE primap::primap primap_warnings GTest::gtest GTest::gmock)
   target_compile_options(primap_test_pch PRIVATE ${primap_test_optimize}
     $<$<CXX_COMPILER_ID:GNU>:-Winvalid-pch>)
+  target_include_directories(primap_test_pch PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
   target_precompile_headers(primap_test_pch PRIVATE
     <Eigen/Dense> <gtest/gtest.h> <gmock/gmock.h>
     <algorithm> <array> <atomic> <chrono> <cmath> <cstdint> <cstdio> <cstdlib> <cstring> <functional>
@@ -65,6 +66,8 @@ endif()
 function(primap_test_program name)
   cmake_parse_arguments(ARG "NO_PCH;OPTIMIZED" "" "" ${ARGN})
   set_property(GLOBAL APPEND PROPERTY PRIMAP_TEST_PROGRAMS ${name})
+  # the helpers (alloc_guard.hpp, mapping_reference.hpp, sanitizer.hpp, test_util.hpp)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
   if(NOT ARG_OPTIMIZED)
     target_compile_options(${name} PRIVATE ${primap_test_optimize})
   endif()
@@ -104,37 +107,37 @@ foreach(scalar double float)
   if(PRIMAP_SANITIZER AND test_mapping_random_${scalar} IN_LIST PRIMAP_SANITIZER_SKIP_TESTS)
     continue()
   endif()
-  add_executable(test_mapping_random_${scalar} test_mapping_random.cpp)
+  add_executable(test_mapping_random_${scalar} unit/mapping/test_mapping_random.cpp)
   primap_test_program(test_mapping_random_${scalar})
   target_compile_definitions(test_mapping_random_${scalar} PRIVATE PRIMAP_TEST_SCALAR=${scalar})
   target_link_libraries(test_mapping_random_${scalar} PRIVATE primap::primap primap_warnings GTest::gtest)
   gtest_discover_tests(test_mapping_random_${scalar} TEST_PREFIX "${scalar}." PROPERTIES LABELS unit DISCOVERY_TIMEOUT 60)
 endforeach()
-primap_add_gtest(test_mapping_properties SOURCES test_mapping_properties.cpp LIBS GTest::gmock)
-primap_add_gtest(test_no_malloc SOURCES test_no_malloc.cpp NO_PCH)  # #undef NDEBUG, EIGEN_RUNTIME_NO_MALLOC first
-primap_add_gtest(test_paper_example SOURCES test_paper_example.cpp)
-primap_add_gtest(test_lock_joints SOURCES test_lock_joints.cpp)
+primap_add_gtest(test_mapping_properties SOURCES unit/mapping/test_mapping_properties.cpp LIBS GTest::gmock)
+primap_add_gtest(test_no_malloc SOURCES unit/mapping/test_no_malloc.cpp NO_PCH)  # #undef NDEBUG, EIGEN_RUNTIME_NO_MALLOC first
+primap_add_gtest(test_paper_example SOURCES unit/mapping/test_paper_example.cpp)
+primap_add_gtest(test_lock_joints SOURCES unit/mapping/test_lock_joints.cpp)
 # --- bounded mapping: the major DOFs exact under joint limits (docs/bounded-mapping.md) ---
-primap_add_gtest(test_bounded_mapping SOURCES test_bounded_mapping.cpp)
+primap_add_gtest(test_bounded_mapping SOURCES unit/mapping/test_bounded_mapping.cpp)
 # TaskStack vs a brute-force lexicographic reference; NO_PCH: EIGEN_RUNTIME_NO_MALLOC before Eigen;
 # OPTIMIZED: its long-double 3^N enumeration is the run time.
-primap_add_gtest(test_task_stack SOURCES test_task_stack.cpp NO_PCH OPTIMIZED)
+primap_add_gtest(test_task_stack SOURCES unit/mapping/test_task_stack.cpp NO_PCH OPTIMIZED)
 # --- core: hexapod kinematics ---
-primap_add_gtest(test_hexapod SOURCES test_hexapod.cpp LABELS unit LIBS GTest::gmock NO_PCH)  # its own eigen_assert first
+primap_add_gtest(test_hexapod SOURCES unit/hexapod/test_hexapod.cpp LABELS unit LIBS GTest::gmock NO_PCH)  # its own eigen_assert first
 # --- control building blocks and plant simulator ---
-primap_add_gtest(test_compensator SOURCES test_compensator.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_command SOURCES test_command.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_plant SOURCES test_plant.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_model_error SOURCES test_model_error.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_controller SOURCES test_controller.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_loop_design SOURCES test_loop_design.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_experiment SOURCES test_experiment.cpp LABELS unit LIBS GTest::gmock)
-primap_add_gtest(test_jacobian_calibration SOURCES test_jacobian_calibration.cpp LABELS unit)
+primap_add_gtest(test_compensator SOURCES unit/control/test_compensator.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_command SOURCES unit/control/test_command.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_plant SOURCES unit/sim/test_plant.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_model_error SOURCES unit/sim/test_model_error.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_controller SOURCES unit/control/test_controller.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_loop_design SOURCES unit/control/test_loop_design.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_experiment SOURCES unit/sim/test_experiment.cpp LABELS unit LIBS GTest::gmock)
+primap_add_gtest(test_jacobian_calibration SOURCES unit/model/test_jacobian_calibration.cpp LABELS unit)
 # --- thermal protection by re-weighting ---
-primap_add_gtest(test_thermal SOURCES test_thermal.cpp LABELS unit)
-primap_add_gtest(test_thermal_weights SOURCES test_thermal_weights.cpp LABELS unit)
+primap_add_gtest(test_thermal SOURCES unit/model/test_thermal.cpp LABELS unit)
+primap_add_gtest(test_thermal_weights SOURCES unit/control/test_thermal_weights.cpp LABELS unit)
 find_package(Threads REQUIRED)
-primap_add_gtest(test_weight_transition SOURCES test_weight_transition.cpp LABELS unit LIBS Threads::Threads)
+primap_add_gtest(test_weight_transition SOURCES unit/control/test_weight_transition.cpp LABELS unit LIBS Threads::Threads)
 if(TARGET primap-experiment)  # tools/ is added before tests/: also test the program itself
   target_compile_definitions(test_experiment PRIVATE PRIMAP_EXPERIMENT_EXE="$<TARGET_FILE:primap-experiment>")
   target_link_libraries(test_experiment PRIVATE primap_support)  # nlohmann/json to read its --json
@@ -145,7 +148,7 @@ if(TARGET primap-experiment)  # tools/ is added before tests/: also test the pro
   add_dependencies(test_model_error primap-experiment)
 endif()
 # --- arm example (docs/arm-example.md): the kinematics, and the program when it is built ---
-primap_add_gtest(test_arm_example SOURCES test_arm_example.cpp LABELS unit)
+primap_add_gtest(test_arm_example SOURCES unit/arm/test_arm_example.cpp LABELS unit)
 if(TARGET test_arm_example)  # not in the sanitized trees (PRIMAP_SANITIZER_SKIP_TESTS)
   target_include_directories(test_arm_example PRIVATE ${PROJECT_SOURCE_DIR}/tools)
 endif()
@@ -161,41 +164,43 @@ if(TARGET primap-arm-example AND TARGET test_arm_example)
   add_dependencies(test_arm_example primap-arm-example)
 endif()
 # --- rt_loop infrastructure and daemon ---
-add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels unit, integration, vcan)
+add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels integration, vcan)
 add_subdirectory(vcan)  # real vcan bus in a qemu microVM (tools/microvm), ctest label vcan
 add_subdirectory(lcm)  # recordings, replay, lcm-spy, MCAP (docs/recordings.md), ctest label lcm
 if(TARGET primap_bus)  # CAN protocol codec and bus transports (src/bus)
-  primap_add_gtest(test_can_protocol SOURCES test_can_protocol.cpp LABELS unit LIBS primap_bus)
+  primap_add_gtest(test_can_protocol SOURCES unit/bus/test_can_protocol.cpp LABELS unit LIBS primap_bus)
+  # the simulated amplifiers (primap_bus/amplifier_bank.hpp) against docs/can-protocol.md section 5
+  primap_add_gtest(test_sim_amplifiers SOURCES unit/bus/test_sim_amplifiers.cpp LABELS unit LIBS primap_bus GTest::gmock)
   # Network tests run through run_in_netns.sh (a fresh network namespace when available): the
   # target's CROSSCOMPILING_EMULATOR, initialized from this variable, wraps both test discovery
   # and every test command.
   set(primap_saved_emulator "${CMAKE_CROSSCOMPILING_EMULATOR}")
   set(CMAKE_CROSSCOMPILING_EMULATOR ${CMAKE_CURRENT_SOURCE_DIR}/run_in_netns.sh)
-  primap_add_gtest(test_bus SOURCES test_bus.cpp LABELS unit LIBS primap_bus)
+  primap_add_gtest(test_bus SOURCES unit/bus/test_bus.cpp LABELS unit LIBS primap_bus)
   set(CMAKE_CROSSCOMPILING_EMULATOR "${primap_saved_emulator}")
 endif()
 find_package(Threads REQUIRED)
-primap_add_gtest(test_rt_buffers SOURCES test_rt_buffers.cpp LABELS unit LIBS Threads::Threads)
+primap_add_gtest(test_rt_buffers SOURCES unit/rt/test_rt_buffers.cpp LABELS unit LIBS Threads::Threads)
 if(TARGET primap_messages)  # defined in src/messages (PRIMAP_BUILD_RT_LOOP)
-  primap_add_gtest(test_messages SOURCES test_messages.cpp LABELS unit LIBS primap_messages)
+  primap_add_gtest(test_messages SOURCES unit/messages/test_messages.cpp LABELS unit LIBS primap_messages)
 endif()
 if(TARGET primap_rt_daemon)  # primap-rt-loop's configuration and statistics (src/rt_loop)
-  primap_add_gtest(test_rt_config SOURCES test_rt_config.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
-  primap_add_gtest(test_rt_stats SOURCES test_rt_stats.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
-  primap_add_gtest(test_controller_setup SOURCES test_controller_setup.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
-  primap_add_gtest(test_rt_cycle SOURCES test_rt_cycle.cpp LABELS unit LIBS primap_rt_daemon)
-  primap_add_gtest(test_calibration_sequencer SOURCES test_calibration_sequencer.cpp LABELS unit LIBS primap_rt_daemon)
+  primap_add_gtest(test_rt_config SOURCES unit/rt_loop/test_rt_config.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+  primap_add_gtest(test_rt_stats SOURCES unit/rt_loop/test_rt_stats.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+  primap_add_gtest(test_controller_setup SOURCES unit/rt_loop/test_controller_setup.cpp LABELS unit LIBS primap_rt_daemon GTest::gmock)
+  primap_add_gtest(test_rt_cycle SOURCES unit/rt_loop/test_rt_cycle.cpp LABELS unit LIBS primap_rt_daemon)
+  primap_add_gtest(test_calibration_sequencer SOURCES unit/rt_loop/test_calibration_sequencer.cpp LABELS unit LIBS primap_rt_daemon)
   # OPTIMIZED: minutes of virtual-time closed loops are its run time.
-  primap_add_gtest(test_rt_closed_loop SOURCES test_rt_closed_loop.cpp LABELS unit LIBS primap_rt_daemon primap_bus OPTIMIZED)
+  primap_add_gtest(test_rt_closed_loop SOURCES unit/rt_loop/test_rt_closed_loop.cpp LABELS unit LIBS primap_rt_daemon primap_bus OPTIMIZED)
   # the thermal supervisor and the real-time cycle's weight hand-over.
-  primap_add_gtest(test_rt_thermal SOURCES test_rt_thermal.cpp LABELS unit LIBS primap_rt_daemon)
+  primap_add_gtest(test_rt_thermal SOURCES unit/rt_loop/test_rt_thermal.cpp LABELS unit LIBS primap_rt_daemon)
   # The rules RtCycle::step delegates to (src/rt_loop/rules/), one source each, and the check that
   # the real-time cycle's headers include no JSON (its detector in a TU of its own).
   primap_add_gtest(test_rt_rules SOURCES
-    rt_loop/test_rule_amplifier_liveness.cpp rt_loop/test_rule_mode_decision.cpp
-    rt_loop/test_rule_timing_fallback.cpp rt_loop/test_rule_hold_output.cpp
-    rt_loop/test_rule_strut_reconfiguration.cpp rt_loop/test_rule_telemetry.cpp
-    rt_loop/test_rt_cycle_includes.cpp rt_loop/test_rt_cycle_includes_json.cpp
+    unit/rt_loop/test_rule_amplifier_liveness.cpp unit/rt_loop/test_rule_mode_decision.cpp
+    unit/rt_loop/test_rule_timing_fallback.cpp unit/rt_loop/test_rule_hold_output.cpp
+    unit/rt_loop/test_rule_strut_reconfiguration.cpp unit/rt_loop/test_rule_telemetry.cpp
+    unit/rt_loop/test_rt_cycle_includes.cpp unit/rt_loop/test_rt_cycle_includes_json.cpp
     LABELS unit LIBS primap_rt_daemon)
 endif()
 if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-write syscalls in the RT thread

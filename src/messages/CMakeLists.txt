@@ -38,7 +38,7 @@ target_include_directories(primap_lcmtypes SYSTEM INTERFACE
 target_link_libraries(primap_lcmtypes INTERFACE ${PRIMAP_LCM_LIBRARY})
 # LCM 1.3.1's lcm_coretypes.h encodes/decodes double through an (int64_t*) cast: with strict
 # aliasing GCC -O2 drops those stores and decoded doubles read back as whatever was there
-# before (tests/test_messages.cpp catches it). Every consumer of the generated code needs this.
+# before (tests/unit/messages/test_messages.cpp catches it). Every consumer of the generated code needs this.
 target_compile_options(primap_lcmtypes INTERFACE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-fno-strict-aliasing>)
 # primap_msg/messages.hpp: the plain structs the real-time thread sees, their conversion to and

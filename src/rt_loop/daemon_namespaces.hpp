@@ -6,7 +6,7 @@
 /// set-up code (configuration, controller set-up, summary, main); the real-time cycle's headers
 /// (rt_cycle.hpp, cycle_io.hpp, loop_stats.hpp, rules/, rt_policy.hpp, rt_thread.hpp,
 /// thermal_supervisor.hpp) qualify their names instead and must not include it
-/// (tests/rt_loop/test_rt_cycle_includes.cpp looks for the marker below).
+/// (tests/unit/rt_loop/test_rt_cycle_includes.cpp looks for the marker below).
 
 #define PRIMAP_DAEMON_NAMESPACES_INCLUDED 1
 

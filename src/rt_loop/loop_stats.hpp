@@ -3,7 +3,8 @@
 /// What the real-time thread measures: LoopStats (histograms and counters) and CycleCounters
 /// (the cycle's own counters, rt_cycle.hpp). Fixed-size, filled without allocation, read after
 /// the thread is joined (summary.hpp formats them). Apart from the summary so that the
-/// real-time cycle's translation units include no JSON (tests/rt_loop/test_rt_cycle_includes.cpp).
+/// real-time cycle's translation units include no JSON
+/// (tests/unit/rt_loop/test_rt_cycle_includes.cpp).
 
 #include <array>
 #include <cstdint>

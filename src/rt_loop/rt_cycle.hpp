@@ -4,8 +4,9 @@
 /// invalid or missing sensor data, amplifier faults and silence, bus faults, engaging and
 /// resuming, the controller, the limits, the telemetry record) in one `noexcept` step over plain
 /// inputs and outputs, so that it is unit-tested without threads, LCM or a bus
-/// (tests/test_rt_cycle.cpp). The thread body around it is: wake, read the mailboxes, step,
-/// write the frame, report the write's result, push the telemetry record (primap_rt_loop.cpp).
+/// (tests/unit/rt_loop/test_rt_cycle.cpp). The thread body around it is: wake, read the mailboxes,
+/// step, write the frame, report the write's result, push the telemetry record
+/// (primap_rt_loop.cpp).
 ///
 /// ## Modes (docs/rt-loop.md, "What the loop does each cycle")
 /// - `starting`: the loop has not closed yet. Safe frames (ENABLE clear, zero current, with
@@ -19,8 +20,8 @@
 ///   it had (no transient for a sensor hiccup; a held current keeps the payload where it was).
 ///   The mean, not the last output: a host hiccup disturbs the cycles just before an outage,
 ///   and a compensator's kick in them, held for up to 50 ms, pushed the payload 2 mrad away
-///   (tests/test_rt_closed_loop.cpp); the slow spiral's output changes by a fraction of a count
-///   over 10 ms.
+///   (tests/unit/rt_loop/test_rt_closed_loop.cpp); the slow spiral's output changes by a fraction
+///   of a count over 10 ms.
 /// - `safe`: zero-current frames (ENABLE clear). Entered on an amplifier fault, on an amplifier
 ///   that left a status poll unanswered for `amplifier_silence_ns` while others answered (or
 ///   that never reported; a poll counts from the frame that carried it reaching the bus: the
@@ -65,9 +66,9 @@
 /// - Timing fallback (docs/rt-loop.md, "Timing fallback"): the default design crosses over at
 ///   30 Hz with 44 deg of phase margin, and every sample of extra delay costs 5.4 deg. A host
 ///   that makes a tenth of the cycles 1-5 ms late (either process: a mean extra delay of 0.6
-///   periods) takes all of it, and the loop diverges (tests/test_rt_closed_loop.cpp reproduces
-///   it). When the mean extra delay of the closed cycles exceeds `fallback_enter_delay` (0.3
-///   periods) the controller's compensators are swapped
+///   periods) takes all of it, and the loop diverges (tests/unit/rt_loop/test_rt_closed_loop.cpp
+///   reproduces it). When the mean extra delay of the closed cycles exceeds `fallback_enter_delay`
+///   (0.3 periods) the controller's compensators are swapped
 ///   (PointingController::swap_compensators, bumpless) for the fallback ones the daemon gives
 ///   (the low-rate design: 2.5 Hz crossover, which a 10 ms delay costs 9 deg), and back once the
 ///   host has been quiet for `fallback_recover_ns`. Tracking is coarser meanwhile (about 15 urad
@@ -118,7 +119,7 @@ namespace daemon {
 
 /// One period of the real-time thread (file comment). step() judges the inputs, decides the mode,
 /// acts on it, accounts and reports; each decision is a rule of rules/ with its own tests
-/// (tests/rt_loop/test_rule_*.cpp).
+/// (tests/unit/rt_loop/test_rule_*.cpp).
 class RtCycle {
  public:
   /// \throws primap::invalid_argument naming the bad CycleConfig field.

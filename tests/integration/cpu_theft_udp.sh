@@ -15,7 +15,7 @@
 # Performance (perf_check: printed, not asserted, on a starved host or in sanitizer builds): the
 # daemon never fell to the low-rate compensators (timing_fallbacks = 0: bursts like these are
 # what the ladder's middle step is for; a timing figure, as the mean delay is); whole-run RMS (the daemon's alpha_rms_urad / beta_rms_urad) at most 10 urad per axis, the
-# issue's bound (virtual time: 2.1-2.9 urad, tests/test_rt_closed_loop.cpp); saturated cycles
+# issue's bound (virtual time: 2.1-2.9 urad, tests/unit/rt_loop/test_rt_closed_loop.cpp); saturated cycles
 # at most 0.5 %.
 # usage: cpu_theft_udp.sh --daemon BIN --sim BIN --out DIR [--burst-ms B] [--period-ms P]
 #                         [--cpus 1|both]

@@ -19,7 +19,7 @@
 #   - MDOF tracking: alpha and beta RMS of the adaptive run within 2x of the fixed run (the bound
 #     integration_closed_loop_udp uses against the offline run); strut commands bumpless: in the
 #     cycles that took a configuration the per-cycle steps of the words are the run's usual
-#     ones (median within 2x + 5 counts; tests/test_rt_thermal.cpp bounds the blend exactly).
+#     ones (median within 2x + 5 counts; tests/unit/rt_loop/test_rt_thermal.cpp bounds the blend exactly).
 # Then tools/plot_thermal_live.py draws OUT/thermal-live.png from the two logs (docs/thermal-live.png).
 # usage: thermal_udp.sh --daemon BIN --sim BIN --out DIR
 TEST=integration_thermal_udp

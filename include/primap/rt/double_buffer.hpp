@@ -25,8 +25,9 @@ namespace rt {
 /// \tparam T the configuration. Copy semantics: T is copied by its copy assignment (try_publish,
 ///           try_take); that assignment must not allocate, lock or throw. Trivially copyable
 ///           types qualify, and so do fixed-size Eigen objects such as primap::PointingMapping
-///           (tests/test_weight_transition.cpp counts the allocations of that copy). take_with()
-///           and publish_with() avoid the copy altogether and work on the slot in place.
+///           (tests/unit/control/test_weight_transition.cpp counts the allocations of that copy).
+///           take_with() and publish_with() avoid the copy altogether and work on the slot in
+///           place.
 ///
 /// Protocol. Publication g (g = 1, 2, ...) lives in slot g mod 2. `published_` holds the
 /// newest g, `taken_` the newest g the reader has finished with.

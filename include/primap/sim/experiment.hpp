@@ -419,7 +419,7 @@ struct StrutFailureScenarioConfig {
   double failure_time_s = 8.0;  ///< [s]; the figures cover t >= failure_time_s
   /// Cycles from the failure to the lock in "reconfigured" (0: the cycle of the failure; the
   /// daemon detects a fault from the amplifier's emergency frame or status poll a few cycles
-  /// later, which costs little: tests/test_experiment.cpp runs 6).
+  /// later, which costs little: tests/unit/sim/test_experiment.cpp runs 6).
   int detection_delay_cycles = 0;
 };
 

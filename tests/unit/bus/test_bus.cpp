@@ -32,8 +32,8 @@
 #include "sanitizer.hpp"
 
 // ---- allocation counter: per-call bus functions must not allocate ----
-// Not under ASan/TSan (tests/sanitizer.hpp): their runtime owns operator new; the allocation
-// checks then skip with a reason, the functional checks of the same tests still run.
+// Not under ASan/TSan (tests/support/sanitizer.hpp): their runtime owns operator new; the
+// allocation checks then skip with a reason, the functional checks of the same tests still run.
 namespace {
 std::atomic<long> g_allocations{0};
 }

@@ -1,5 +1,5 @@
 // Randomized comparison of VelocityMapping / ForceMapping against independent direct solves
-// (tests/mapping_reference.hpp) over many sizes and every weight case.
+// (tests/support/mapping_reference.hpp) over many sizes and every weight case.
 // Built twice: PRIMAP_TEST_SCALAR=double (tight tolerances) and =float.
 // Seed and count: --seed=S --count=C (or PRIMAP_TEST_SEED / PRIMAP_TEST_COUNT).
 

@@ -23,12 +23,12 @@ inline constexpr bool kAllocGuardActive = !kHeapSanitizer;
 }  // namespace primap_test
 
 /// In a test body: skip the rest (and say why) when the allocation counter is not installed.
-#define PRIMAP_SKIP_WITHOUT_ALLOC_GUARD()                                              \
-  do {                                                                                 \
-    if (!primap_test::kAllocGuardActive)                                               \
-      GTEST_SKIP() << "allocation counter (tests/alloc_guard.hpp) not installed: the " \
-                   << primap_test::kSanitizerName                                      \
-                   << " runtime owns malloc (docs/verification.md)";                   \
+#define PRIMAP_SKIP_WITHOUT_ALLOC_GUARD()                                                      \
+  do {                                                                                         \
+    if (!primap_test::kAllocGuardActive)                                                       \
+      GTEST_SKIP() << "allocation counter (tests/support/alloc_guard.hpp) not installed: the " \
+                   << primap_test::kSanitizerName                                              \
+                   << " runtime owns malloc (docs/verification.md)";                           \
   } while (0)
 
 #if !PRIMAP_TEST_HEAP_SANITIZER

@@ -632,7 +632,8 @@ TEST(DoubleBuffer, TwoThreadStressNoTornSkippedOrRepeatedConfiguration) {
 }
 
 TEST(DoubleBuffer, LockFreeAlignedAndNoexcept) {
-  // (Allocation-free hand-over of a PointingMapping: tests/test_weight_transition.cpp.)
+  // (Allocation-free hand-over of a PointingMapping:
+  // tests/unit/control/test_weight_transition.cpp.)
   static_assert(std::atomic<std::uint64_t>::is_always_lock_free);
   static_assert(alignof(DoubleBuffer<char>) >= 64);
   static_assert(noexcept(std::declval<DoubleBuffer<int>&>().try_take(std::declval<int&>())));
