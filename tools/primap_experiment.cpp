@@ -58,7 +58,8 @@ struct Options {
   primap::SpiralParameters thermal_spiral = primap::ThermalScenarioConfig{}.spiral;
   bool thermal_turns_given = false;
   double thermal_duration_s = primap::ThermalScenarioConfig{}.duration_s;
-  std::string compensator = "default";
+  std::string compensator = "default";  ///< --compensator's name, as printed and in the JSON
+  primap::CompensatorChoice compensator_choice = primap::CompensatorChoice::standard;
   bool independent_seeds = false;
   std::string csv_dir;
   /// The model-error scenario: rigs per level, multiples of the default tolerance, which kinds
@@ -271,7 +272,7 @@ Options parse(int argc, char** argv) {
       ->group("model")
       ->type_name("NAME")
       ->capture_default_str()
-      ->transform(cli::one_of({"default", "low-rate"}, "compensator"));
+      ->transform(cli::one_of(primap::compensator_choice_names(), "compensator"));
   app.add_option("--delay", c.plant.computation_delay_samples, "computation delay [samples]")
       ->group("model")
       ->type_name("N")
@@ -353,14 +354,11 @@ Options parse(int argc, char** argv) {
                 " s must come before the end of the run (--duration " +
                 primap::support::format_number(c.duration_s) + " s)");
   }
-  if (o.compensator == "low-rate") {
-    try {
-      c.design = primap::low_rate_pointing_loop_design(c.plant);
-    } catch (const primap::invalid_argument& e) {
-      usage_error(std::string("--compensator low-rate: ") + e.what());
-    }
-  } else {
-    c.design = primap::pointing_loop_design_for(c.plant.loop_rate_hz);
+  o.compensator_choice = primap::compensator_choice_from_name(o.compensator);  // one_of checked
+  try {
+    c.design = primap::pointing_loop_design_of(o.compensator_choice, c.plant);
+  } catch (const primap::invalid_argument& e) {
+    usage_error("--compensator " + o.compensator + ": " + e.what());
   }
   return o;
 }

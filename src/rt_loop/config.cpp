@@ -515,6 +515,7 @@ void apply_text_values(DaemonConfig& c, const TextValues& t) {
   c.on_strut_failure =
       t.on_strut_failure == "safe" ? StrutFailureAction::safe : StrutFailureAction::reconfigure;
   c.thermal_reweighting = t.thermal_reweighting == "on";
+  c.compensator_choice = compensator_choice_from_name(c.compensator);
   c.timing_fallback = t.timing_fallback == "on";
   c.weights = parse_weights(t.weights, &c.weights_name);
   if (t.command == "hold") {
@@ -588,8 +589,8 @@ std::int64_t DaemonConfig::warmup_cycles() const noexcept {
 }
 
 std::vector<std::string> compensator_names() {
-  // controller_setup.cpp maps each name to its design (include/primap/control/design.hpp).
-  return {"default", "low-rate"};
+  // control/compensator_choice.hpp; controller_setup.cpp designs each (control/design.hpp).
+  return compensator_choice_names();
 }
 
 std::array<double, 6> parse_weights(const std::string& text, std::string* name) {

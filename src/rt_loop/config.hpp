@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "daemon_namespaces.hpp"
+#include "primap/control/compensator_choice.hpp"
 #include "primap/status.hpp"
 #include "primap_bus/can_protocol.hpp"
 
@@ -83,6 +84,9 @@ struct DaemonConfig {
   std::array<double, 6> weights{1, 1, 1, 1, 1, 1};  ///< `--weights`: diagonal of W1, struts 1..6
   std::string weights_name = "Wa";                  ///< "Wa", "Wb", "Wc" or "custom"
   std::string compensator = "default";              ///< `--compensator` (see daemon_usage())
+  /// What `compensator` names, parsed once by parse_daemon_config() (the name stays for the
+  /// summary and the messages; the daemon decides on this).
+  CompensatorChoice compensator_choice = CompensatorChoice::standard;
   /// `--levels 2|3` (docs/rt-loop.md, "Levels"): 2 (default, the paper's loop): alpha, beta
   /// exact > min ||W1 dl||^2; 3: alpha, beta exact > the image-plane translations tx, ty held at
   /// 0 > min ||W1 dl||^2 (ControllerParameters::levels, control/controller.hpp "Three levels").

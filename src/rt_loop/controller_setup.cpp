@@ -19,10 +19,7 @@ namespace {
 
 PointingLoop design_for(const DaemonConfig& cfg, LinearPlantParameters& plant) {
   plant.loop_rate_hz = cfg.rate_hz;
-  // The names are config.cpp's compensator_names(); parsing has rejected any other.
-  return cfg.compensator == "low-rate"
-             ? design_pointing_loop(plant, low_rate_pointing_loop_design(plant))
-             : design_pointing_loop(plant);
+  return design_pointing_loop(plant, pointing_loop_design_of(cfg.compensator_choice, plant));
 }
 
 ControllerParameters parameters_for(const DaemonConfig& cfg, const PointingLoop& loop) {
@@ -162,7 +159,7 @@ ControllerSetup setup_pointing_controller(const DaemonConfig& cfg) {
            (std::isfinite(gm) ? format_number(gm, 3) + " dB" : std::string("infinite")) +
            " (required >= " + format_number(cfg.min_gain_margin_db) +
            " dB, --min-gain-margin-db): refusing to drive the struts";
-    if (cfg.compensator == "default" && cfg.rate_hz < 1500.0) {
+    if (cfg.compensator_choice == CompensatorChoice::standard && cfg.rate_hz < 1500.0) {
       why += "; below about 1.5 kHz use --compensator low-rate";
     }
     throw invalid_argument(why);

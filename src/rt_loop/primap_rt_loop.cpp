@@ -774,7 +774,7 @@ int run_daemon(const DaemonConfig& cfg) {
   try {
     cycle =
         std::make_unique<RtCycle>(cycle_config(cfg, limits), *controller, generator, *loop_stats);
-    if (cfg.timing_fallback && cfg.compensator == "default") {
+    if (cfg.timing_fallback && cfg.compensator_choice == CompensatorChoice::standard) {
       const PointingLoop fallback = timing_fallback_loop(cfg);
       cycle->set_fallback_compensators(fallback.g_alpha, fallback.g_beta);
       const PointingLoop intermediate = timing_intermediate_loop(cfg);
@@ -965,7 +965,8 @@ int run_daemon(const DaemonConfig& cfg) {
   summary.weights = cfg.weights;
   summary.compensator = cfg.compensator;
   summary.levels = cfg.levels;
-  summary.timing_fallback = cfg.timing_fallback && cfg.compensator == "default";
+  summary.timing_fallback =
+      cfg.timing_fallback && cfg.compensator_choice == CompensatorChoice::standard;
   summary.rate_hz = cfg.rate_hz;
   summary.priority = cfg.priority;
   summary.rx_priority = cfg.rx_priority;

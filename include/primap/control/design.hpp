@@ -76,6 +76,7 @@
 #include <vector>
 
 #include "primap/control/compensator.hpp"
+#include "primap/control/compensator_choice.hpp"
 #include "primap/control/controller.hpp"
 #include "primap/detail/format.hpp"
 #include "primap/model/linear_plant.hpp"
@@ -407,6 +408,16 @@ inline PointingLoopDesign low_rate_pointing_loop_design(const LinearPlantParamet
   d.rolloff_hz = 0.35 * fs;
   d.rolloff_damping = 0.7;
   return d;
+}
+
+/// The design parameters of `choice` for the plant's loop rate fs = p.loop_rate_hz:
+/// pointing_loop_design_for(fs) or low_rate_pointing_loop_design(p). Throws
+/// primap::invalid_argument on bad plant parameters (low-rate only; the default design needs
+/// only fs).
+inline PointingLoopDesign pointing_loop_design_of(CompensatorChoice choice,
+                                                  const LinearPlantParameters& p) {
+  return choice == CompensatorChoice::low_rate ? low_rate_pointing_loop_design(p)
+                                               : pointing_loop_design_for(p.loop_rate_hz);
 }
 
 /// Designs G_alpha and G_beta for `plant` (file comment) with the Wa mapping and returns them

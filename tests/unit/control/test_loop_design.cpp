@@ -15,6 +15,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <string>
 #include <vector>
 
 #include "primap/control/command.hpp"
@@ -392,6 +393,45 @@ TEST(LowRateDesign, ParametersFollowTheRate) {
   // Below 200 Hz the crossover scales with the rate (same phase per sample of delay).
   EXPECT_DOUBLE_EQ(primap::low_rate_pointing_loop_design(at_rate(100)).crossover_hz, 1.25);
   EXPECT_EQ(primap::low_rate_pointing_loop_design(at_rate(500)).crossover_hz, 2.5);
+}
+
+// The name a program parses (--compensator) selects the design: default = PointingLoopDesign{}
+// with the roll-off at min(500 Hz, 0.35 fs) (its doc), low-rate = the low-rate design's figures.
+TEST(CompensatorChoice, NamesRoundTripAndSelectTheDesigns) {
+  using primap::CompensatorChoice;
+  EXPECT_STREQ(primap::to_string(CompensatorChoice::standard), "default");
+  EXPECT_STREQ(primap::to_string(CompensatorChoice::low_rate), "low-rate");
+  for (const CompensatorChoice c : primap::kCompensatorChoices)
+    EXPECT_EQ(primap::compensator_choice_from_name(primap::to_string(c)), c);
+  EXPECT_EQ(primap::compensator_choice_names(), (std::vector<std::string>{"default", "low-rate"}));
+  const PointingLoopDesign d2k =
+      primap::pointing_loop_design_of(CompensatorChoice::standard, at_rate(2000));
+  EXPECT_EQ(d2k.crossover_hz, 30.0);
+  EXPECT_EQ(d2k.integrator_zeros, 2);
+  EXPECT_EQ(d2k.lead_phase_deg, 60.0);
+  EXPECT_EQ(d2k.notch_hz, 0.0);
+  EXPECT_EQ(d2k.rolloff_hz, 500.0);
+  EXPECT_DOUBLE_EQ(
+      primap::pointing_loop_design_of(CompensatorChoice::standard, at_rate(500)).rolloff_hz, 175.0);
+  const PointingLoopDesign d200 =
+      primap::pointing_loop_design_of(CompensatorChoice::low_rate, at_rate(200));
+  EXPECT_EQ(d200.crossover_hz, 2.5);
+  EXPECT_EQ(d200.integrator_zeros, 1);
+  EXPECT_EQ(d200.lead_phase_deg, 0.0);
+  EXPECT_DOUBLE_EQ(d200.notch_hz, primap::tilt_mode_hz(PlantParameters{}));
+  EXPECT_DOUBLE_EQ(d200.rolloff_hz, 70.0);
+}
+
+TEST(CompensatorChoice, UnknownNamesAreRejectedNamingThem) {
+  for (const char* bad : {"", "Low-Rate", "lowrate", "default ", "pid"}) {
+    try {
+      (void)primap::compensator_choice_from_name(bad);
+      ADD_FAILURE() << "accepted '" << bad << "'";
+    } catch (const primap::invalid_argument& e) {
+      EXPECT_EQ(std::string(e.what()),
+                std::string("compensator '") + bad + "': unknown; allowed: default, low-rate");
+    }
+  }
 }
 
 TEST(LowRateDesign, MeetsTheMarginsWithOneAndFourSamplesOfDelay) {
