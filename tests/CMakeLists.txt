@@ -163,6 +163,10 @@ if(TARGET primap-arm-example AND TARGET test_arm_example)
   target_link_libraries(test_arm_example PRIVATE primap_support)  # nlohmann/json to read its --json
   add_dependencies(test_arm_example primap-arm-example)
 endif()
+# --- the programs' support code (src/support) ---
+if(TARGET primap_support)  # the one parser of A:B and I@T values (primap_support/spec.hpp)
+  primap_add_gtest(test_spec SOURCES unit/support/test_spec.cpp LABELS unit LIBS primap_support)
+endif()
 # --- rt_loop infrastructure and daemon ---
 add_subdirectory(integration)  # simulated rig, closed loop over udp and vcan (labels integration, vcan)
 add_subdirectory(vcan)  # real vcan bus in a qemu microVM (tools/microvm), ctest label vcan

@@ -34,6 +34,7 @@
 #include "primap/sim/model_error_experiment.hpp"
 #include "primap_support/cli.hpp"
 #include "primap_support/json.hpp"
+#include "primap_support/spec.hpp"
 
 namespace {
 
@@ -76,19 +77,16 @@ struct Options {
   std::exit(2);
 }
 
-/// What is wrong with `v` as I@T (strut I in 1 .. 6 failing at T >= 0 [s]); "" if nothing.
+/// What is wrong with `v` as I@T (strut I in 1 .. 6 failing at T in 0 .. 3600 [s];
+/// primap_support/spec.hpp); "" if nothing.
 std::string strut_at_problem(const std::string& v, int* strut = nullptr, double* at = nullptr) {
-  const std::size_t a = v.find('@');
-  const std::string allowed = "allowed: I@T with I in 1 .. 6 and T >= 0 [s]";
-  if (a == std::string::npos) return cli::bad_value(v, "no '@'; " + allowed);
-  long long i = 0;
-  double t = 0.0;
-  if (!cli::integer_problem(v.substr(0, a), 1, 6, "", &i).empty() ||
-      !cli::number_problem(v.substr(a + 1), 0.0, 3600.0, "[s]", &t).empty()) {
-    return cli::bad_value(v, allowed);
-  }
-  if (strut != nullptr) *strut = static_cast<int>(i);
-  if (at != nullptr) *at = t;
+  primap::support::NumberSpec n;
+  const std::string problem = primap::support::number_spec_problem(
+      v, '@', primap::support::SpecBounds{1, 6, false, true},
+      primap::support::SpecBounds{0.0, 3600.0}, "I@T with I in 1 .. 6 and T >= 0 [s]", &n);
+  if (!problem.empty()) return problem;
+  if (strut != nullptr) *strut = static_cast<int>(n.first);
+  if (at != nullptr) *at = n.second;
   return "";
 }
 

@@ -25,6 +25,7 @@
 #include <utility>
 
 #include "primap_support/clock.hpp"
+#include "primap_support/spec.hpp"
 
 namespace primap {
 namespace bus {
@@ -477,12 +478,12 @@ Bus::~Bus() {
 
 BusSpec parse_bus_spec(const std::string& spec) {
   const std::string quoted = "bus spec '" + spec + "'";
-  const auto colon = spec.find(':');
-  if (colon == std::string::npos) {
+  support::SpecParts parts;  // KIND:ADDRESS, cut at the first ':' (primap_support/spec.hpp)
+  if (!support::split_spec(spec, ':', parts)) {
     throw invalid_argument(quoted + ": missing ':' between transport and address; " + spec_help());
   }
-  const std::string kind = spec.substr(0, colon);
-  const std::string rest = spec.substr(colon + 1);
+  const std::string& kind = parts.first;
+  const std::string& rest = parts.second;
   BusSpec out;
   out.text = spec;
   if (kind == "socketcan") {

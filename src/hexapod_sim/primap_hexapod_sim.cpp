@@ -78,6 +78,7 @@
 #include "primap_support/json.hpp"
 #include "primap_support/rt_setup.hpp"
 #include "primap_support/signals.hpp"
+#include "primap_support/spec.hpp"
 #include "primap_support/stats.hpp"
 
 namespace {
@@ -319,23 +320,18 @@ Options parse_options(int argc, char** argv) {
 
   const int status = cli::parse_command_line(app, argc, argv);
   if (status >= 0) std::exit(status);
+  // I@T (primap_support/spec.hpp): strut I in 1 .. 6 from T >= 0 [s] on.
   const auto strut_at = [](const std::string& flag, const std::string& v, int& strut, double& at) {
-    const std::size_t a = v.find('@');
-    char* e1 = nullptr;
-    char* e2 = nullptr;
-    const std::string i_text = a == std::string::npos ? v : v.substr(0, a);
-    const std::string t_text = a == std::string::npos ? "" : v.substr(a + 1);
-    const long i = std::strtol(i_text.c_str(), &e1, 10);
-    const double t = std::strtod(t_text.c_str(), &e2);
-    if (a == std::string::npos || i_text.empty() || t_text.empty() || *e1 != '\0' || *e2 != '\0' ||
-        i < 1 || i > 6 || !std::isfinite(t) || t < 0) {
-      std::fprintf(stderr,
-                   "primap-hexapod-sim: %s: '%s': allowed: I@T with I in 1 .. 6 and T >= 0 [s]\n",
-                   flag.c_str(), v.c_str());
+    primap::support::NumberSpec n;
+    const std::string problem = primap::support::number_spec_problem(
+        v, '@', primap::support::SpecBounds{1, 6, false, true}, primap::support::SpecBounds{0.0},
+        "I@T with I in 1 .. 6 and T >= 0 [s]", &n);
+    if (!problem.empty()) {
+      std::fprintf(stderr, "primap-hexapod-sim: %s: %s\n", flag.c_str(), problem.c_str());
       std::exit(2);
     }
-    strut = static_cast<int>(i);
-    at = t;
+    strut = static_cast<int>(n.first);
+    at = n.second;
   };
   if (!fail_spec.empty()) strut_at("--fail-strut", fail_spec, o.fail_strut, o.fail_at_s);
   if (!mute_spec.empty()) strut_at("--mute-amplifier", mute_spec, o.mute_strut, o.mute_at_s);

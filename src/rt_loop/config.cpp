@@ -20,6 +20,7 @@
 #include "primap/control/experiment_weights.hpp"
 #include "primap_bus/transport.hpp"
 #include "primap_support/cli.hpp"
+#include "primap_support/spec.hpp"
 
 namespace primap {
 namespace daemon {
@@ -469,21 +470,15 @@ void define_options(CLI::App& app, DaemonConfig& c, TextValues& t) {
   app.footer("compensators: " + names + "\n");
 }
 
-/// "A:B" with two finite numbers, A >= 0, 0 < B <= b_max; throws naming the key otherwise.
+/// "A:B" with two finite numbers, A >= 0, 0 < B <= b_max (primap_support/spec.hpp); throws
+/// "KEY: 'V': [no ':'; ]allowed: FORM" otherwise.
 std::pair<double, double> parse_pair(const std::string& key, const std::string& v, double b_max,
                                      const char* form) {
-  const std::size_t colon = v.find(':');
-  char* e1 = nullptr;
-  char* e2 = nullptr;
-  const std::string a = colon == std::string::npos ? v : v.substr(0, colon);
-  const std::string b = colon == std::string::npos ? "" : v.substr(colon + 1);
-  const double x = std::strtod(a.c_str(), &e1);
-  const double y = std::strtod(b.c_str(), &e2);
-  if (colon == std::string::npos || a.empty() || b.empty() || *e1 != '\0' || *e2 != '\0' ||
-      !std::isfinite(x) || !std::isfinite(y) || x < 0 || y <= 0 || y > b_max) {
-    throw invalid_argument(key + ": '" + v + "': allowed: " + form);
-  }
-  return {x, y};
+  support::NumberSpec n;
+  const std::string problem = support::number_spec_problem(
+      v, ':', support::SpecBounds{0.0}, support::SpecBounds{0.0, b_max, true}, form, &n);
+  if (!problem.empty()) throw invalid_argument(key + ": " + problem);
+  return {n.first, n.second};
 }
 
 void apply_text_values(DaemonConfig& c, const TextValues& t) {
@@ -494,22 +489,10 @@ void apply_text_values(DaemonConfig& c, const TextValues& t) {
     c.stall_publisher_for_s = p.second;
   }
   if (!t.inject_write_errors.empty()) {
-    const std::string& v = t.inject_write_errors;
-    const std::size_t colon = v.find(':');
-    char* e1 = nullptr;
-    char* e2 = nullptr;
-    const std::string a = colon == std::string::npos ? v : v.substr(0, colon);
-    const std::string b = colon == std::string::npos ? "" : v.substr(colon + 1);
-    const double at = std::strtod(a.c_str(), &e1);
-    const double ms = std::strtod(b.c_str(), &e2);
-    if (colon == std::string::npos || a.empty() || b.empty() || *e1 != '\0' || *e2 != '\0' ||
-        !std::isfinite(at) || !std::isfinite(ms) || at < 0 || ms <= 0 || ms > 10000) {
-      throw invalid_argument(
-          "--inject-write-errors: '" + v +
-          "': allowed: AT_S:FOR_MS with AT_S >= 0 [s] and FOR_MS in (0, 10000] [ms]");
-    }
-    c.inject_write_errors_at_s = at;
-    c.inject_write_errors_for_ms = ms;
+    const auto p = parse_pair("--inject-write-errors", t.inject_write_errors, 10000,
+                              "AT_S:FOR_MS with AT_S >= 0 [s] and FOR_MS in (0, 10000] [ms]");
+    c.inject_write_errors_at_s = p.first;
+    c.inject_write_errors_for_ms = p.second;
   }
   c.bus_format = t.bus_format == "classic" ? FrameFormat::classic : FrameFormat::fd;
   c.on_strut_failure =

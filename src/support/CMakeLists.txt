@@ -5,6 +5,7 @@
 #  - stats.hpp: fixed-size histogram and RMS accumulator;
 #  - format.hpp: the number formatter for messages;
 #  - cli.hpp: command-line validators and conventions on CLI11 (libcli11-dev);
+#  - spec.hpp: the one parser of two-part values, A:B and I@T;
 #  - json.hpp: JSON documents on nlohmann/json (nlohmann-json3-dev).
 # Not part of the installed library.
 find_package(CLI11 CONFIG REQUIRED)
