@@ -24,7 +24,7 @@ endif()
 # One cycle of primap-arm-example (docs/arm-example.md): TaskStack<7,3,3> with the joint box
 # beside KDL's pinv_nso and wdls on the same Panda state.
 add_executable(bench_arm_example bench_arm_example.cpp)
-target_include_directories(bench_arm_example PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+target_include_directories(bench_arm_example PRIVATE ${PROJECT_SOURCE_DIR}/tools/programs)
 target_link_libraries(bench_arm_example PRIVATE primap::primap primap_warnings benchmark::benchmark)
 if(orocos_kdl_FOUND)
   target_compile_definitions(bench_arm_example PRIVATE PRIMAP_HAVE_KDL)

@@ -1,8 +1,8 @@
 // Google Benchmark: one cycle of primap-arm-example (docs/arm-example.md) on the Panda, at a
 // configuration of its path where joint 7 sits on its upper limit (the box is active, the
-// TaskStack's active-set pass runs): the Jacobian (tools/arm/panda_kinematics.hpp), set_jacobian
-// and the boxed TaskStack<7, 3, 3> map; beside it the unbounded map, and, when built with KDL
-// (PRIMAP_HAVE_KDL), KDL's ChainIkSolverVel_pinv_nso and ChainIkSolverVel_wdls on the same
+// TaskStack's active-set pass runs): the Jacobian (tools/programs/arm/panda_kinematics.hpp),
+// set_jacobian and the boxed TaskStack<7, 3, 3> map; beside it the unbounded map, and, when built
+// with KDL (PRIMAP_HAVE_KDL), KDL's ChainIkSolverVel_pinv_nso and ChainIkSolverVel_wdls on the same
 // state (their CartToJnt computes its own Jacobian). A cost comparison: KDL solves a different
 // (unbounded) problem.
 //

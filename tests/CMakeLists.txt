@@ -150,7 +150,7 @@ endif()
 # --- arm example (docs/arm-example.md): the kinematics, and the program when it is built ---
 primap_add_gtest(test_arm_example SOURCES unit/arm/test_arm_example.cpp LABELS unit)
 if(TARGET test_arm_example)  # not in the sanitized trees (PRIMAP_SANITIZER_SKIP_TESTS)
-  target_include_directories(test_arm_example PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+  target_include_directories(test_arm_example PRIVATE ${PROJECT_SOURCE_DIR}/tools/programs)
 endif()
 find_package(orocos_kdl QUIET)
 if(orocos_kdl_FOUND AND TARGET test_arm_example)

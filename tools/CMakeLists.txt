@@ -1,10 +1,11 @@
-# Example and experiment programs.
+# Example and experiment programs (their sources in programs/; the scripts and the microVM
+# beside them in tools/). The binaries stay in this directory of the build tree.
 # --- examples ---
-add_executable(primap-map-spiral primap_map_spiral.cpp)
+add_executable(primap-map-spiral programs/primap_map_spiral.cpp)
 target_link_libraries(primap-map-spiral PRIVATE primap::primap primap_support primap_warnings)
 install(TARGETS primap-map-spiral)
 # --- experiment ---
-add_executable(primap-experiment primap_experiment.cpp)
+add_executable(primap-experiment programs/primap_experiment.cpp)
 target_link_libraries(primap-experiment PRIVATE primap::primap primap_support primap_warnings)
 install(TARGETS primap-experiment)
 # `cmake --build BUILD --target figure4`: runs the experiment and regenerates docs/figure4.png.
@@ -43,21 +44,21 @@ add_custom_target(model_error_figure
   USES_TERMINAL VERBATIM)
 # --- primap-bus-dump: a listening node on the amplifier bus, like candump ---
 if(TARGET primap_bus)
-  add_executable(primap_bus_dump primap_bus_dump.cpp)
+  add_executable(primap_bus_dump programs/primap_bus_dump.cpp)
   set_target_properties(primap_bus_dump PROPERTIES OUTPUT_NAME primap-bus-dump)
   target_link_libraries(primap_bus_dump PRIVATE primap::primap primap_bus primap_support primap_warnings)
   install(TARGETS primap_bus_dump)
 endif()
 # --- primap-lcm-publish: spiral commands for `--command lcm`, known messages for the reader test ---
 if(TARGET primap_lcmtypes)
-  add_executable(primap_lcm_publish primap_lcm_publish.cpp)
+  add_executable(primap_lcm_publish programs/primap_lcm_publish.cpp)
   set_target_properties(primap_lcm_publish PROPERTIES OUTPUT_NAME primap-lcm-publish)
   target_link_libraries(primap_lcm_publish PRIVATE primap::primap primap_lcmtypes primap_support primap_warnings)
   install(TARGETS primap_lcm_publish)
 endif()
 # --- arm example (docs/arm-example.md): primap::TaskStack on a Franka Panda; KDL optional ---
-add_executable(primap-arm-example primap_arm_example.cpp)
-target_include_directories(primap-arm-example PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+add_executable(primap-arm-example programs/primap_arm_example.cpp)
+target_include_directories(primap-arm-example PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/programs)
 target_link_libraries(primap-arm-example PRIVATE primap::primap primap_support primap_warnings)
 find_package(orocos_kdl QUIET)
 if(orocos_kdl_FOUND)

@@ -1,7 +1,7 @@
 /// \file python/src/experiment.cpp
 /// primap.run_experiment: the offline experiment of include/primap/sim/experiment.hpp with the
-/// options of primap-experiment (tools/primap_experiment.cpp maps its flags the same way; keyword
-/// names are the flag names with '-' -> '_'), results as a dict of floats and numpy arrays
+/// options of primap-experiment (tools/programs/primap_experiment.cpp maps its flags the same way;
+/// keyword names are the flag names with '-' -> '_'), results as a dict of floats and numpy arrays
 /// (docs/python.md, "run_experiment").
 
 #include "primap/sim/experiment.hpp"
@@ -219,7 +219,7 @@ nb::dict run_experiment(const std::string& scenario, nb::handle weighting_arg,
                         std::optional<double> turns, std::optional<double> spiral_duration,
                         std::optional<std::string> fail_strut, std::optional<int> detect_cycles,
                         std::optional<int> hot_strut, std::optional<double> hot_ambient_c) {
-  // The ranges of primap-experiment's options (tools/primap_experiment.cpp).
+  // The ranges of primap-experiment's options (tools/programs/primap_experiment.cpp).
   check_choice("scenario", scenario, {"paper", "saturation", "strut-failure", "thermal"});
   Eigen::Matrix<double, 6, 6> w1_custom = Eigen::Matrix<double, 6, 6>::Identity();
   const std::optional<std::string> weighting = read_weighting(weighting_arg, scenario, w1_custom);

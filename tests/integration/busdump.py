@@ -1,4 +1,4 @@
-"""Reads a `primap-bus-dump --decode --timestamps` recording (tools/primap_bus_dump.cpp) for the
+"""Reads a `primap-bus-dump --decode --timestamps` recording (tools/programs/primap_bus_dump.cpp) for the
 closed-loop tests: one Frame per line with the kernel's receive time [ns] (CLOCK_REALTIME, so
 only differences between frames mean something) and the decoded fields."""
 import re

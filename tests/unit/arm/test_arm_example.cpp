@@ -1,6 +1,6 @@
-// The arm example (tools/primap_arm_example.cpp, docs/arm-example.md): the Panda kinematics of
-// tools/arm/panda_kinematics.hpp against central finite differences of its own forward
-// kinematics and against KDL (an independently built chain: ChainFkSolverPos_recursive,
+// The arm example (tools/programs/primap_arm_example.cpp, docs/arm-example.md): the Panda
+// kinematics of tools/programs/arm/panda_kinematics.hpp against central finite differences of its
+// own forward kinematics and against KDL (an independently built chain: ChainFkSolverPos_recursive,
 // ChainJntToJacSolver); then the program's --json against the claims of the docs.
 
 #include <gtest/gtest.h>

@@ -1,5 +1,5 @@
 #pragma once
-/// \file tools/arm/panda_kinematics.hpp
+/// \file tools/programs/arm/panda_kinematics.hpp
 /// Forward kinematics and the geometric Jacobian of a Franka Emika Panda (7 revolute joints) from
 /// its published modified (Craig) Denavit-Hartenberg parameters and joint limits
 /// (docs/arm-example.md, "The arm", gives the source). Used by primap-arm-example; not part of

@@ -1,5 +1,5 @@
 #pragma once
-/// \file tools/arm/panda_kdl.hpp
+/// \file tools/programs/arm/panda_kdl.hpp
 /// The Panda of panda_kinematics.hpp as a KDL chain, built independently of that header's
 /// product: the modified-DH product RotX(alpha_i) TransX(a_i) RotZ(q_i) TransZ(d_i) regrouped
 /// into standard-DH segments RotZ(q_i) TransZ(d_i) TransX(a_{i+1}) RotX(alpha_{i+1})

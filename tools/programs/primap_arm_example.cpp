@@ -1,6 +1,6 @@
 /// \file primap_arm_example.cpp
-/// primap-arm-example: a 7-DOF arm (Franka Emika Panda, tools/arm/panda_kinematics.hpp) tracks a
-/// Cartesian circle while the tool turns about its axis (yaw 2.8 sin(2 pi t / T) rad, a
+/// primap-arm-example: a 7-DOF arm (Franka Emika Panda, tools/programs/arm/panda_kinematics.hpp)
+/// tracks a Cartesian circle while the tool turns about its axis (yaw 2.8 sin(2 pi t / T) rad, a
 /// screwdriver-like motion), which drives joint 7 into its upper limit, with three priorities:
 /// flange position > flange orientation > posture (docs/arm-example.md). Per 1 ms cycle:
 ///  - primap::TaskStack<7, 3, 3>: J = [J_v; J_w] of the present q, v = (pdot_d + Kp e_p,
