@@ -358,13 +358,16 @@ TEST(TaskStackIdentity, OneLevelBoundedIsBoundedMappingAtScaleOne) {
   EXPECT_GE(active, 20) << "too few cases with active bounds";
 }
 
-// The per-cycle path: set_jacobian then map equals a freshly constructed stack, and the
-// reference.
+// The per-cycle path: set_jacobian then map equals a freshly constructed stack bit for bit
+// (with the warm start off: a fresh stack starts cold, and the warm start changes the path and
+// so the round-off; WarmStartEqualsColdStartOnSequences compares the two), and the reference.
 TEST(TaskStack, SetJacobianPerCycle) {
   std::mt19937_64 rng(13);
   using TS = primap::TaskStack<6, 2, 3>;
   Instance first = random_instance(rng, 6, {2, 3}, false, false);
-  TS ts(TS::TaskJacobian(first.J), TS::JointWeight(first.W));
+  primap::TaskStackOptions<double> cold;
+  cold.warm_start = false;
+  TS ts(TS::TaskJacobian(first.J), TS::JointWeight(first.W), cold);
   for (int c = 0; c < 30; ++c) {
     Instance in = random_instance(rng, 6, {2, 3}, c % 3 == 0, true);
     in.W = first.W;
@@ -664,6 +667,152 @@ TEST(TaskStack, ArmBenchmarkCyclesAndRandomConfigurations) {
     SCOPED_TRACE(::testing::Message() << "random configuration " << c);
     expect_arm_cycle_optimal(ts, J, qd, lo, hi);
   }
+}
+
+/// Warm start (docs/task-stack.md, "Warm start") against cold start and the reference on a
+/// sequence of cycles: J, v and the box drift smoothly from a random instance (the per-cycle
+/// use), with a jump to an unrelated instance every `jump` cycles (the previous working sets
+/// then say nothing about the next). One warm and one cold stack see the same inputs; every
+/// cycle their q agree to round-off, every `every`-th cycle both match the reference.
+template <int N, int... Ms>
+void warm_cold_sequence(std::uint64_t seed, int cycles, int jump, int every, bool dependent,
+                        bool held) {
+  using TS = primap::TaskStack<N, Ms...>;
+  const std::vector<int> rows = {Ms...};
+  SCOPED_TRACE(::testing::Message() << "sequence N=" << N << " seed " << seed);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  // random_instance's box, narrowed to 40 % about its centre, so that bounds other than the
+  // held joints are active in most cycles (the warm path needs them).
+  const auto narrow = [](Instance& x) {
+    for (int i = 0; i < N; ++i) {
+      if (x.lo[i] == x.hi[i]) continue;  // held
+      const double c = 0.5 * (x.lo[i] + x.hi[i]), h = 0.5 * (x.hi[i] - x.lo[i]);
+      x.lo[i] = c - 0.4 * h;
+      x.hi[i] = c + 0.4 * h;
+    }
+  };
+  Instance in = random_instance(rng, N, rows, dependent, held);
+  narrow(in);
+  primap::TaskStackOptions<double> cold_opt;
+  cold_opt.warm_start = false;
+  TS warm(typename TS::TaskJacobian(in.J), typename TS::JointWeight(in.W));
+  TS cold(typename TS::TaskJacobian(in.J), typename TS::JointWeight(in.W), cold_opt);
+  int warm_started = 0, boxed = 0, checked = 0;
+  for (int c = 0; c < cycles; ++c) {
+    if (c > 0 && c % jump == 0) {
+      const MatX W = in.W;
+      in = random_instance(rng, N, rows, dependent, held);
+      narrow(in);
+      in.W = W;
+    } else if (c > 0) {
+      // A smooth step: J, v and the bounds move by about 2 % (held joints stay held, lo <= hi).
+      in.J += 0.02 * random_matrix(rng, static_cast<int>(in.J.rows()), N);
+      in.v += 0.02 * random_matrix(rng, static_cast<int>(in.v.size()), 1);
+      for (int i = 0; i < N; ++i) {
+        const bool h = in.lo[i] == in.hi[i];
+        in.lo[i] += 0.01 * g(rng);
+        in.hi[i] = h ? in.lo[i] : std::max(in.lo[i], in.hi[i] + 0.01 * g(rng));
+      }
+    }
+    SCOPED_TRACE(::testing::Message() << "N=" << N << " seed " << seed << " cycle " << c);
+    const typename TS::TaskJacobian J = in.J;
+    const typename TS::TaskVector v = in.v;
+    const typename TS::JointVector qd = in.qd, lo = in.lo, hi = in.hi;
+    ASSERT_EQ(warm.set_jacobian(J), primap::Status::ok);
+    ASSERT_EQ(cold.set_jacobian(J), primap::Status::ok);
+    typename TS::JointVector qw, qc;
+    typename TS::Report rw, rc;
+    ASSERT_EQ(warm.map(v, qd, lo, hi, qw, rw), primap::Status::ok);
+    ASSERT_EQ(cold.map(v, qd, lo, hi, qc, rc), primap::Status::ok);
+    EXPECT_FALSE(rc.warm_started);
+    EXPECT_FALSE(rw.step_cap_hit);
+    EXPECT_TRUE(rw.optimal);
+    warm_started += rw.warm_started ? 1 : 0;
+    boxed += rw.box_active ? 1 : 0;
+    const double sc = scale_of(in);
+    for (int i = 0; i < N; ++i) {
+      EXPECT_GE(qw[i], lo[i]) << "joint " << i;
+      EXPECT_LE(qw[i], hi[i]) << "joint " << i;
+      if (lo[i] == hi[i]) {
+        EXPECT_EQ(qw[i], lo[i]) << "held joint " << i;
+      }
+    }
+    for (int k = 0; k < TS::K; ++k)
+      EXPECT_NEAR(rw.residual[k], rc.residual[k], 1e-8 * sc) << "level " << k + 1;
+    EXPECT_LE((qw - qc).norm(), 1e-7 * sc)
+        << "\nwarm " << qw.transpose() << "\ncold " << qc.transpose();
+    if (c % every == 0) {
+      const Reference r = reference(in.J, rows, in.W, in.v, in.qd, &in.lo, &in.hi);
+      ASSERT_TRUE(r.ok);
+      EXPECT_LE((qw - r.q).norm(), 1e-6 * sc) << "warm against the reference";
+      ++checked;
+    }
+  }
+  // The sequence must exercise the warm path with the box active.
+  EXPECT_GE(warm_started, cycles / 2) << "boxed " << boxed;
+  EXPECT_GE(boxed, cycles / 2);
+  EXPECT_GE(checked, 1);
+}
+
+TEST(TaskStack, WarmStartEqualsColdStartOnSequences) {
+  warm_cold_sequence<7, 3, 3>(31, 120, 40, 6, false, false);
+  warm_cold_sequence<7, 3, 3>(32, 120, 17, 6, false, true);
+  warm_cold_sequence<6, 2, 2, 1>(33, 120, 25, 6, true, true);
+  warm_cold_sequence<5, 3, 3>(34, 120, 30, 6, false, true);  // conflicting: 6 rows, 5 joints
+  warm_cold_sequence<4, 2, 1>(35, 120, 9, 4, true, true);
+}
+
+// The warm start's state: a call inside the box, a capped call and reset_warm_start() each make
+// the next bounded call start cold, and a cold start of a used stack is the path of a fresh
+// stack bit for bit. On the arm, the benchmark's cycles.
+TEST(TaskStack, WarmStartStateAndReset) {
+  const ArmStack::JointVector qd = ArmStack::JointVector::Zero();
+  ArmStack ts(arm_path_jacobian(0), arm_weight());
+  ArmStack::JointVector x0, lo, hi, q, qf;
+  ArmStack::Report rep, repf;
+  ASSERT_EQ(ts.map(arm_task(), qd, x0, rep), primap::Status::ok);
+  arm_box(x0, 0.6, lo, hi);
+  ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+  EXPECT_TRUE(rep.box_active);
+  EXPECT_FALSE(rep.warm_started);  // the first bounded call has nothing to start from
+  for (int k = 1; k < 8; ++k) {
+    ASSERT_EQ(ts.set_jacobian(arm_path_jacobian(k)), primap::Status::ok);
+    ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+    EXPECT_TRUE(rep.warm_started) << "cycle " << k;
+  }
+  ts.reset_warm_start();
+  ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+  EXPECT_FALSE(rep.warm_started);
+  ArmStack fresh(arm_path_jacobian(7), arm_weight());
+  ASSERT_EQ(fresh.map(arm_task(), qd, lo, hi, qf, repf), primap::Status::ok);
+  EXPECT_EQ(q, qf);
+  EXPECT_EQ(rep.iterations, repf.iterations);
+  // A box that now holds the unbounded solution: the warm pass (which skips the unbounded
+  // solve) still ends at it, with no bound left, so the next call is cold and takes the
+  // inside-the-box fast path; a call inside the box leaves nothing to start from either.
+  ArmStack::JointVector wide_lo = ArmStack::JointVector::Constant(-10.0), wide_hi = -wide_lo, qu;
+  ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);  // warm again
+  ASSERT_EQ(ts.map(arm_task(), qd, qu, rep), primap::Status::ok);
+  ASSERT_EQ(ts.map(arm_task(), qd, wide_lo, wide_hi, q, rep), primap::Status::ok);
+  EXPECT_TRUE(rep.warm_started);
+  EXPECT_TRUE(rep.box_active);
+  EXPECT_EQ(rep.at_lower | rep.at_upper, 0u);
+  EXPECT_LE((q - qu).norm(), 1e-12) << q.transpose() << "\n" << qu.transpose();
+  ASSERT_EQ(ts.map(arm_task(), qd, wide_lo, wide_hi, q, rep), primap::Status::ok);
+  EXPECT_FALSE(rep.warm_started);
+  EXPECT_FALSE(rep.box_active);
+  EXPECT_EQ(q, qu);
+  ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+  EXPECT_FALSE(rep.warm_started);
+  // A capped call leaves no finished working sets.
+  primap::TaskStackOptions<double> capped;
+  capped.max_steps = 1;
+  ArmStack tc(arm_path_jacobian(7), arm_weight(), capped);
+  ASSERT_EQ(tc.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+  ASSERT_TRUE(rep.step_cap_hit);
+  ASSERT_EQ(tc.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+  EXPECT_FALSE(rep.warm_started);
 }
 
 TEST(TaskStack, BadInputLeavesOutputsUntouched) {

@@ -46,6 +46,24 @@
 /// in W. Every iterate is in the box and keeps E q fixed, so stopping anywhere leaves a q that
 /// meets the box and the finished levels exactly.
 ///
+/// ## Warm start (Options::warm_start, default on; docs/task-stack.md, "Warm start")
+/// A bounded call remembers the working set each level ended with. The next bounded call starts
+/// level 1 from the clipped unbounded solution with the joints of level 1's remembered working
+/// set moved onto those bounds and exactly that working set, and at the start of every later
+/// level frees the bounds that level's remembered set does not hold. Both are feasible starts
+/// of the same per-level QPs (level 1 has no equality, any box point will do; freeing a bound
+/// keeps q and E q), and each level's pass ends only at a certified optimum of its QP (a full
+/// step with right-signed multipliers), so the optimum does not depend on them: only the path,
+/// hence the number of steps and the round-off of q. On a smoothly changing J the active set of
+/// one cycle is mostly that of the last, and a level takes one or two steps instead of one per
+/// bound change. A warm call needs no unbounded solution: level 1 starts from the last returned
+/// q clipped to the new box (any box point is a feasible start of level 1), which saves the
+/// unbounded solve; if that solution is now inside the box the pass still ends at it (the
+/// optimum), by dropping the bounds. A call inside the box, a pass that ends with no joint on a
+/// bound (held joints aside), a capped call and reset_warm_start() make the next bounded call start
+/// cold (the unbounded solution, its inside-the-box fast path, the clipped start with every
+/// touched bound).
+///
 /// ## Work bound (proof sketch; docs/task-stack.md, "Step bound")
 /// A call makes at most max_steps() steps in all levels together (default 8 (N + 1) (K + 1));
 /// when that cap is reached it returns Status::ok with the current iterate (inside the box, the
@@ -99,6 +117,11 @@ struct TaskStackOptions {
   int max_steps = 0;
   /// Multiplies the feasibility, independence and multiplier tolerances; 0 selects 1.
   Scalar tolerance_factor = 0;
+  /// Start each bounded pass from the working sets the previous bounded call ended its levels
+  /// with (file comment, "Warm start"). The optimum does not depend on it; the path to it, and
+  /// so the round-off of q, does. false: every call starts cold, q depends on this call's
+  /// inputs only.
+  bool warm_start = true;
 };
 
 /// Lexicographic task-priority mapping with K = sizeof...(Ms) levels of Ms rows each over N
@@ -138,7 +161,8 @@ class BasicTaskStack {
     /// ||J_k q - v_k|| of each level at the returned q.
     LevelVector residual = LevelVector::Zero();
     /// Directions level k adds to the levels above it (rank rule): rank [J_1; ..; J_k] minus
-    /// rank [J_1; ..; J_{k-1}]; 0 for a level that repeats the ones above it.
+    /// rank [J_1; ..; J_{k-1}]; 0 for a level that repeats the ones above it. (A capped warm
+    /// call reports 0 for the levels it did not reach: it has no unbounded solve.)
     LevelInts rank = LevelInts::Zero();
     /// Active-set steps (0 when the box was not needed).
     int iterations = 0;
@@ -146,7 +170,8 @@ class BasicTaskStack {
     /// lo_i == hi_i, sets both). Zero without a box.
     JointMask at_lower = 0;
     JointMask at_upper = 0;
-    /// The unbounded solution was outside the box and the active-set method ran.
+    /// The active-set method ran: the unbounded solution was outside the box, or the call was
+    /// warm (warm_started: a warm call runs the pass without the unbounded solution).
     bool box_active = false;
     /// max_steps() was reached: q is inside the box and meets the levels before
     /// `capped_level` exactly, but is not the optimum.
@@ -155,6 +180,8 @@ class BasicTaskStack {
     int capped_level = 0;
     /// q is the lexicographic optimum (false only with step_cap_hit).
     bool optimal = true;
+    /// The active-set pass started from the previous call's working sets (Options::warm_start).
+    bool warm_started = false;
   };
 
   /// \param J  stacked task Jacobian (M x N), level 1's rows first.
@@ -172,6 +199,7 @@ class BasicTaskStack {
                     : Scalar(16) * std::numeric_limits<Scalar>::epsilon() * Scalar(N > M ? N : M);
     max_steps_ = options.max_steps > 0 ? options.max_steps : 8 * (N + 1) * (K + 1);
     tol_factor_ = options.tolerance_factor > 0 ? options.tolerance_factor : Scalar(1);
+    warm_enabled_ = options.warm_start;
     if (!W.allFinite())
       throw invalid_argument("TaskStack: W contains a non-finite entry (NaN or Inf)");
     for (int j = 0; j < N; ++j)
@@ -259,14 +287,23 @@ class BasicTaskStack {
       if (lo[i] > hi[i]) return Status::out_of_range;
     Report out;
     Scalar x[N];
-    unbounded(v, qd, x, out.rank);
-    for (int i = 0; i < N; ++i)
-      if (!std::isfinite(x[i])) return Status::non_finite_input;
-    bool inside = true;
-    for (int i = 0; i < N; ++i) inside = inside && x[i] >= lo[i] && x[i] <= hi[i];
+    bool inside = false;
+    if (warm_enabled_ && warm_valid_) {
+      // Warm (file comment, "Warm start"): the pass starts from the last returned q; the
+      // unbounded solution is not needed.
+      for (int i = 0; i < N; ++i) x[i] = q_[i];
+    } else {
+      unbounded(v, qd, x, out.rank);
+      for (int i = 0; i < N; ++i)
+        if (!std::isfinite(x[i])) return Status::non_finite_input;
+      inside = true;
+      for (int i = 0; i < N; ++i) inside = inside && x[i] >= lo[i] && x[i] <= hi[i];
+    }
     if (!inside) {
       out.box_active = true;
       bounded(v, qd, lo, hi, x, out);
+    } else {
+      warm_valid_ = false;  // no working set to start the next call from
     }
     for (int i = 0; i < N; ++i) {
       if (x[i] == lo[i]) out.at_lower |= JointMask{1} << i;
@@ -288,6 +325,10 @@ class BasicTaskStack {
     Report rep;
     return map(v, qd, lo, hi, q, rep);
   }
+
+  /// Forgets the working sets of the last bounded call: the next one starts cold (as after a
+  /// jump of the task or the box, when the last active set says nothing about the next).
+  void reset_warm_start() noexcept { warm_valid_ = false; }
 
   /// The cap on active-set steps per bounded call.
   int max_steps() const noexcept { return max_steps_; }
@@ -434,11 +475,21 @@ class BasicTaskStack {
     tz2_ = tz * tz;
     lo_ = lo.data();
     hi_ = hi.data();
-    // Start: the unbounded solution clipped, every bound it touches in the working set.
+    // Cold start: the unbounded solution clipped, every bound it touches in the working set.
+    // Warm start (file comment, "Warm start"): x is the last returned q; clipped to this box,
+    // with the joints of the working set the previous call ended level 1 with moved onto those
+    // bounds, and exactly that working set (a touched bound outside it is free: it blocks at
+    // once if it must).
+    const bool warm = warm_enabled_ && warm_valid_;
+    rep.warm_started = warm;
     for (int i = 0; i < N; ++i) {
       held_[i] = lo[i] == hi[i];
       q_[i] = x[i] < lo[i] ? lo[i] : (x[i] > hi[i] ? hi[i] : x[i]);
       side_[i] = held_[i] || q_[i] == lo[i] ? 1 : (q_[i] == hi[i] ? -1 : 0);
+      if (warm && !held_[i]) {
+        side_[i] = warm_side_[0][i];
+        if (side_[i] != 0) q_[i] = side_[i] > 0 ? lo[i] : hi[i];
+      }
     }
     me_ = 0;
     de_ = N;
@@ -458,15 +509,28 @@ class BasicTaskStack {
       const int m = task ? level_rows[level] : N;
       const Scalar* b = task ? v.data() + level_offsets[level] : wqd_;
       const Scalar anorm = task ? jnorm_[level] : wnorm_;
+      // Warm start, levels after the first: the bounds the previous call's pass of this level
+      // did not end with leave the working set (always feasible: q stays; file comment).
+      if (warm && level > 0)
+        for (int i = 0; i < N; ++i)
+          if (!held_[i] && side_[i] != 0 && side_[i] != warm_side_[level][i]) side_[i] = 0;
       if (!solve_level(a, lda, m, b, anorm, steps)) {
         rep.step_cap_hit = true;
         rep.capped_level = level + 1;
         rep.optimal = false;
         break;
       }
+      for (int i = 0; i < N; ++i) warm_side_[level][i] = side_[i];
       if (task) rep.rank[level] = append_rows(a, lda, m, rank_rel_ * anorm);
     }
     rep.iterations = steps;
+    // The next call starts warm unless this pass was capped (no finished working sets) or
+    // ended with no joint on a bound but the held ones (the unbounded fast path may apply
+    // again). On a bound, not in W: build_z leaves a bound dependent on E out of W.
+    bool any_bound = false;
+    for (int i = 0; i < N; ++i)
+      any_bound = any_bound || (!held_[i] && (q_[i] == lo[i] || q_[i] == hi[i]));
+    warm_valid_ = !rep.step_cap_hit && any_bound;
     for (int i = 0; i < N; ++i) x[i] = q_[i];
   }
 
@@ -485,18 +549,21 @@ class BasicTaskStack {
   /// downdated by the bounds of the working set, held joints first; a bound dependent on E and
   /// the bounds before it leaves the working set (p_i = 0 for every step on this face anyway).
   int build_z() noexcept {
+    ef_valid_ = false;
     int nf = 0;
     for (int i = 0; i < N; ++i)
       if (side_[i] == 0) fidx_[nf++] = i;
+    nf_ = nf;
     if (nf >= me_) {
       const int d = nf - me_;
       bool ok = true;
       if (me_ > 0) {
         for (int r = 0; r < me_; ++r)
-          for (int f = 0; f < nf; ++f) sv_[f + r * nf] = et_[fidx_[f] + r * N];
-        detail::lex::householder_qr(sv_, nf, me_, stau_);
-        ok = detail::lex::triangular_certifies_rank(sv_, nf, me_, tz_, ssig_);
-        if (ok) detail::lex::complement_from_qr(sv_, nf, me_, nb_, stau_);
+          for (int f = 0; f < nf; ++f) efq_[f + r * nf] = et_[fidx_[f] + r * N];
+        detail::lex::householder_qr(efq_, nf, me_, eftau_);
+        ok = detail::lex::triangular_certifies_rank(efq_, nf, me_, tz_, ssig_);
+        if (ok) detail::lex::complement_from_qr(efq_, nf, me_, nb_, eftau_);
+        ef_valid_ = ok;  // the QR of E_F^T, kept for the multipliers of this working set
       }
       if (ok) {
         for (int i = 0; i < N * d; ++i) z_[i] = 0;
@@ -596,6 +663,7 @@ class BasicTaskStack {
       if (blk >= 0) {
         q_[blk] = bside > 0 ? lo_[blk] : hi_[blk];
         d = detail::lex::downdate(z_, N, d, blk, g_, hv_);
+        ef_valid_ = false;  // F lost a joint: build_z's QR of E_F^T is no longer this E_F's
         side_[blk] = bside;
         // Round-off guard (exact arithmetic never gets here): the bound just dropped blocking
         // at once (its multiplier was noise: a true wrong sign makes p point inward). It would
@@ -619,7 +687,19 @@ class BasicTaskStack {
       for (int i = 0; i < m; ++i)
         for (int l = 0; l < N; ++l) g_[l] += ar_[i * N + l] * r_[i];
       for (int r = 0; r < N; ++r) mu_[r] = 0;
-      if (me_ > 0) {
+      if (me_ > 0 && ef_valid_) {
+        // build_z's QR of this working set's E_F^T = Q [R; 0] (R certified nonsingular, every
+        // singular value > tz): mu is the least-squares solution of E_F^T mu = g_F, i.e. of the
+        // normal equations E_F E_F^T mu = E_F g_F below, R mu = (Q^T g_F)(0..me-1).
+        const int nf = nf_;
+        for (int f = 0; f < nf; ++f) r_[f] = g_[fidx_[f]];
+        for (int j = 0; j < me_; ++j) detail::lex::apply_reflector(efq_, nf, j, eftau_, r_);
+        for (int i = me_ - 1; i >= 0; --i) {
+          Scalar s = r_[i];
+          for (int l = i + 1; l < me_; ++l) s -= efq_[i + l * nf] * mu_[l];
+          mu_[i] = s / efq_[i + i * nf];
+        }
+      } else if (me_ > 0) {
         // E_F E_F^T mu = E_F g_F, with E_F E_F^T = I - E_W E_W^T (E has orthonormal rows):
         // positive definite because E_F has full row rank (the invariant of W). The Jacobi
         // least-squares solve is the fallback when round-off says otherwise.
@@ -776,6 +856,16 @@ class BasicTaskStack {
   Scalar tz_ = 0;
   Scalar tz2_ = 0;
   bool ze_stale_ = false;  // ze_ is not yet null(E) of the current E
+  // build_z's Householder QR of E_F^T (nf_ x me_, ld nf_) for the free joints fidx_[0..nf_),
+  // valid (ef_valid_) until the working set changes.
+  Scalar efq_[N * N] = {};
+  Scalar eftau_[N] = {};
+  int nf_ = 0;
+  bool ef_valid_ = false;
+  // Warm start (across calls): the working set each level ended with in the last bounded call.
+  signed char warm_side_[K + 1][N] = {};
+  bool warm_valid_ = false;
+  bool warm_enabled_ = true;
 };
 
 template <int N, int... Ms>
