@@ -805,6 +805,30 @@ TEST(TaskStack, WarmStartStateAndReset) {
   EXPECT_EQ(q, qu);
   ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
   EXPECT_FALSE(rep.warm_started);
+  // Inputs so large that the pass overflows (a warm call has no unbounded solve to catch it
+  // first): ok with a finite q in the box, or non_finite_input with q and rep untouched.
+  for (double big : {1e150, 1e300}) {
+    ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+    ASSERT_EQ(ts.map(arm_task(), qd, lo, hi, q, rep), primap::Status::ok);
+    EXPECT_TRUE(rep.warm_started);
+    const ArmStack::TaskVector vb = big * arm_task();
+    ArmStack::JointVector qb = ArmStack::JointVector::Constant(7.0);
+    ArmStack::Report rb;
+    rb.iterations = -1;
+    const primap::Status st = ts.map(vb, qd, lo, hi, qb, rb);
+    SCOPED_TRACE(::testing::Message() << "v scaled by " << big);
+    if (st == primap::Status::ok) {
+      EXPECT_TRUE(qb.allFinite()) << qb.transpose();
+      for (int i = 0; i < 7; ++i) {
+        EXPECT_GE(qb[i], lo[i]);
+        EXPECT_LE(qb[i], hi[i]);
+      }
+    } else {
+      EXPECT_EQ(st, primap::Status::non_finite_input);
+      EXPECT_EQ(qb, ArmStack::JointVector::Constant(7.0));
+      EXPECT_EQ(rb.iterations, -1);
+    }
+  }
   // A capped call leaves no finished working sets.
   primap::TaskStackOptions<double> capped;
   capped.max_steps = 1;

@@ -302,6 +302,13 @@ class BasicTaskStack {
     if (!inside) {
       out.box_active = true;
       bounded(v, qd, lo, hi, x, out);
+      // Overflow of huge inputs inside the pass (a warm call has no unbounded solve to catch
+      // it first): the clamp keeps q in the box but lets a NaN through.
+      for (int i = 0; i < N; ++i)
+        if (!std::isfinite(x[i])) {
+          warm_valid_ = false;
+          return Status::non_finite_input;
+        }
     } else {
       warm_valid_ = false;  // no working set to start the next call from
     }
