@@ -197,6 +197,9 @@ class PyTaskStack {
     // The unpadded class's defaults (file comment).
     o.rank_tolerance = 16 * std::numeric_limits<double>::epsilon() * (n_ > m_ ? n_ : m_);
     o.max_steps = 8 * (n_ + 1) * (K_ + 1);
+    // Every call cold (docs/task-stack.md, "Warm start"): a Python call's q depends on its own
+    // inputs only, bit for bit, as before the warm start existed.
+    o.warm_start = false;
     impl_ = make_stack(K_, lr_, j, w, o);
   }
 
