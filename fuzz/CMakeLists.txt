@@ -13,7 +13,7 @@
 #
 # `cmake --build BUILD --target fuzzers` builds them all; ctest label `fuzz` runs each for
 # PRIMAP_FUZZ_SECONDS from its committed seed corpus fuzz/corpus/<name>/ (fuzz/run_fuzzer.sh).
-if(NOT TARGET primap_bus OR NOT TARGET primap_messages OR NOT TARGET primap_rt_daemon)
+if(NOT TARGET primap_bus OR NOT TARGET primap_messages OR NOT TARGET primap_rt_config)
   message(FATAL_ERROR "PRIMAP_BUILD_FUZZERS needs the bus, message and daemon libraries: configure with "
     "-DPRIMAP_BUILD_RT_LOOP=ON (the fuzz preset does)")
 endif()
@@ -32,7 +32,7 @@ set(primap_fuzz_libs_fuzz_can_status primap_bus)
 set(primap_fuzz_libs_fuzz_can_emergency primap_bus)
 set(primap_fuzz_libs_fuzz_udp_datagram primap_bus)
 set(primap_fuzz_libs_fuzz_lcm_messages primap_messages primap_bus)
-set(primap_fuzz_libs_fuzz_daemon_config primap_rt_daemon)
+set(primap_fuzz_libs_fuzz_daemon_config primap_rt_config)  # config.cpp only
 # libFuzzer -max_len per target [bytes]: a few frames / datagrams / messages, a config file.
 set(primap_fuzz_maxlen_fuzz_can_command 512)
 set(primap_fuzz_maxlen_fuzz_can_status 256)
