@@ -19,6 +19,7 @@
 
 #include "primap/control/command.hpp"
 #include "primap/control/design.hpp"
+#include "primap/control/loop_analysis.hpp"
 #include "primap/sim/plant.hpp"
 #include "primap/sim/random.hpp"
 

@@ -15,6 +15,7 @@
 
 #include "config.hpp"
 #include "controller_setup.hpp"
+#include "primap/control/loop_analysis.hpp"
 
 namespace {
 

@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "primap/control/design.hpp"
+#include "primap/control/loop_analysis.hpp"
 #include "primap/sim/experiment.hpp"
 #include "primap/sim/model_error_experiment.hpp"
 #include "primap_support/cli.hpp"

@@ -9,4 +9,5 @@
 #include "primap/control/controller.hpp"
 #include "primap/control/design.hpp"
 #include "primap/control/experiment_weights.hpp"
+#include "primap/control/loop_analysis.hpp"
 #include "primap/control/thermal_weights.hpp"

@@ -10,6 +10,7 @@
 #include "calibration.hpp"
 #include "daemon_namespaces.hpp"
 #include "primap/control/design.hpp"
+#include "primap/control/loop_analysis.hpp"
 #include "primap/model/linear_plant.hpp"
 #include "primap_support/format.hpp"
 
