@@ -637,6 +637,11 @@ TEST(TaskStack, ArmDependentBlockerAfterDrop) {
 // 60 and 30 %), then 32 random configurations with random off-centre boxes (20 % to 90 %):
 // against the reference.
 TEST(TaskStack, ArmBenchmarkCyclesAndRandomConfigurations) {
+  // Every cycle and 32 random configurations here; under a sanitizer (memory safety of the same
+  // code paths, the reference enumeration ~25x slower) every 8th cycle and 8 configurations. The
+  // release build runs the whole set.
+  const int cycle_stride = primap_test::kHeapSanitizer ? 8 : 1;
+  const int configurations = primap_test::kHeapSanitizer ? 8 : 32;
   const ArmStack::JointVector qd = ArmStack::JointVector::Zero();
   ArmStack ts(arm_path_jacobian(0), arm_weight());
   ArmStack::JointVector x0;
@@ -645,14 +650,14 @@ TEST(TaskStack, ArmBenchmarkCyclesAndRandomConfigurations) {
   for (double frac : {0.9, 0.6, 0.3}) {
     ArmStack::JointVector lo, hi;
     arm_box(x0, frac, lo, hi);
-    for (int k = 0; k < 64; ++k) {
+    for (int k = 0; k < 64; k += cycle_stride) {
       SCOPED_TRACE(::testing::Message() << "bench cycle k " << k << " frac " << frac);
       expect_arm_cycle_optimal(ts, arm_path_jacobian(k), qd, lo, hi);
     }
   }
   std::mt19937_64 rng(20261221);
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  for (int c = 0; c < 32; ++c) {
+  for (int c = 0; c < configurations; ++c) {
     Eigen::Matrix<double, 7, 1> q;
     for (int i = 0; i < 7; ++i) q[i] = 2.4 * (u(rng) - 0.5);
     q[3] = -1.5 + 0.6 * (u(rng) - 0.5);
