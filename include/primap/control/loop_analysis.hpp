@@ -1,51 +1,25 @@
 #pragma once
 /// \file loop_analysis.hpp
-/// The analysis of a pointing loop designed by loop_design.hpp on the plant model: stability
-/// margins of each axis from the discrete frequency response G(z) z^-d P(z) (loop_design.hpp's
-/// file comment, "The loop"), the closed loop's state space and poles, and the spectral radius.
-/// Everything here runs at configuration time and may allocate; nothing is per-cycle.
+/// The open/closed-loop analysis of a designed pointing loop (control/design.hpp, file comment:
+/// L(z) = G(z) z^-d P(z) per axis): the plant response P over a frequency grid, the margins of
+/// each SISO loop, and the poles of the closed loop with both axes closed. Apart from design.hpp
+/// so that a TU that only designs does not compile its eigen-solver (docs/verification.md,
+/// "Build time"). Configuration time only: may allocate, throws primap::invalid_argument.
 
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
-#include <Eigen/LU>
-#include <algorithm>
 #include <cmath>
 #include <complex>
-#include <limits>
 #include <string>
 #include <vector>
 
 #include "primap/control/compensator.hpp"
-#include "primap/control/loop_design.hpp"
+#include "primap/control/controller.hpp"
+#include "primap/control/design.hpp"
 #include "primap/model/linear_plant.hpp"
 #include "primap/status.hpp"
 
 namespace primap {
-
-/// Stability margins of a SISO loop L(f), from its frequency response on the unit circle.
-struct LoopMargins {
-  /// Lowest frequency with |L| = 1 [Hz] (NaN if |L| never crosses 1).
-  double crossover_hz = std::numeric_limits<double>::quiet_NaN();
-  /// min over all gain crossovers of 180 + arg L, arg in (-180, 180] [deg].
-  double phase_margin_deg = std::numeric_limits<double>::quiet_NaN();
-  /// Factor (in dB) by which the loop gain can grow before a phase crossover (L on the negative
-  /// real axis) with |L| < 1 reaches -1; +inf if there is none.
-  double gain_margin_db = std::numeric_limits<double>::infinity();
-  /// Where that phase crossover is [Hz] (NaN if none).
-  double phase_crossover_hz = std::numeric_limits<double>::quiet_NaN();
-  /// Factor (in dB) by which the gain can shrink before a phase crossover with |L| > 1 reaches
-  /// -1 (conditional stability); +inf if there is none.
-  double lower_gain_margin_db = std::numeric_limits<double>::infinity();
-  int gain_crossovers = 0;  ///< number of frequencies with |L| = 1
-};
-
-/// Analysis of a designed loop on a plant.
-struct PointingLoopAnalysis {
-  LoopMargins alpha;             ///< alpha loop, beta loop open
-  LoopMargins beta;              ///< beta loop, alpha loop open
-  double spectral_radius = 0.0;  ///< max |pole| of the closed loop (both axes closed) [-]
-  std::vector<std::complex<double>> closed_loop_poles;
-};
 
 /// A discrete state-space model x' = A x + B u, y = C x + D u (dynamic sizes).
 struct DiscreteStateSpace {
