@@ -78,6 +78,7 @@
 #include <vector>
 
 #include "primap/control/compensator.hpp"
+#include "primap/control/compensator_choice.hpp"
 #include "primap/control/controller.hpp"
 #include "primap/detail/format.hpp"
 #include "primap/model/linear_plant.hpp"
@@ -386,6 +387,16 @@ inline PointingLoop design_pointing_loop(const LinearPlantParameters& plant_para
 inline PointingLoop design_pointing_loop(const LinearPlantParameters& plant_parameters) {
   return design_pointing_loop(plant_parameters,
                               pointing_loop_design_for(plant_parameters.loop_rate_hz));
+}
+
+/// The design parameters of `choice` for the plant's loop rate fs = p.loop_rate_hz:
+/// pointing_loop_design_for(fs) or low_rate_pointing_loop_design(p). Throws
+/// primap::invalid_argument on bad plant parameters (low-rate only; the default design needs
+/// only fs).
+inline PointingLoopDesign pointing_loop_design_of(CompensatorChoice choice,
+                                                  const LinearPlantParameters& p) {
+  return choice == CompensatorChoice::low_rate ? low_rate_pointing_loop_design(p)
+                                               : pointing_loop_design_for(p.loop_rate_hz);
 }
 
 }  // namespace primap
