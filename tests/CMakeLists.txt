@@ -197,6 +197,9 @@ if(TARGET primap_rt_daemon)  # primap-rt-loop's configuration and statistics (sr
     rt_loop/test_rule_strut_reconfiguration.cpp rt_loop/test_rule_telemetry.cpp
     rt_loop/test_rt_cycle_includes.cpp rt_loop/test_rt_cycle_includes_json.cpp
     LABELS unit LIBS primap_rt_daemon)
+  # The daemon's lifecycle pieces: the --inject-write-errors bus decorator, the CSV column table.
+  primap_add_gtest(test_rt_lifecycle SOURCES rt_loop/test_fault_injecting_bus.cpp
+    rt_loop/test_telemetry_columns.cpp LABELS unit LIBS primap_rt_daemon)
 endif()
 if(TARGET primap-rt-loop)  # timing: no allocation and only sleep/clock/bus-write syscalls in the RT thread
   set(primap_rt_timing_sim)
