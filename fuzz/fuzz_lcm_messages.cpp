@@ -1,6 +1,6 @@
 /// \file fuzz_lcm_messages.cpp
 /// libFuzzer target: the LCM messages the daemon decodes, as its receive thread handles them
-/// (src/rt_loop/primap_rt_loop.cpp Receiver): lcm-gen's decode() of primap_lcm::psd_sample_t and
+/// (src/rt_loop/receive_thread.cpp Receiver): lcm-gen's decode() of primap_lcm::psd_sample_t and
 /// pointing_command_t on the received bytes, the conversion to the plain structs, and the
 /// stateful validators (primap::msg::MessageValidator: content, age and sequence checks), then
 /// the real-time thread's re-check (check_psd_sample). Also rt_status_t, the daemon's telemetry,

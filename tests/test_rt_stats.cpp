@@ -15,6 +15,7 @@
 #include <random>
 #include <vector>
 
+#include "config.hpp"
 #include "primap_support/stats.hpp"
 #include "rt_policy.hpp"
 #include "rt_thread.hpp"
@@ -279,9 +280,12 @@ TEST(Summary, JsonCarriesTheContractKeys) {
   s.loop = &loop;
   s.receive = &rx;
   s.amplifiers = &amp;
-  s.bus = "udp:4\"7";
-  s.weights_name = "Wb";
-  s.levels = 3;
+  primap::daemon::DaemonConfig cfg;  // the summary echoes the configuration
+  cfg.bus = "udp:4\"7";
+  cfg.weights_name = "Wb";
+  cfg.levels = 3;
+  cfg.keep_state_within_ms = 0.0;
+  s.config = &cfg;
   s.degraded_reasons = {"mlockall failed"};
   const std::string text = primap::daemon::format_summary_json(s);
   EXPECT_EQ(text.front(), '{');

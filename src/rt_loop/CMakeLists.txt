@@ -9,12 +9,21 @@ add_library(primap_rt_daemon STATIC
   ${CMAKE_CURRENT_SOURCE_DIR}/config.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/rt_cycle.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/summary.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/telemetry_columns.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/controller_setup.cpp)
 target_include_directories(primap_rt_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(primap_rt_daemon PUBLIC primap::primap primap_bus primap_messages primap_support
   Threads::Threads PRIVATE primap_warnings)
 add_executable(primap-rt-loop
   ${CMAKE_CURRENT_SOURCE_DIR}/primap_rt_loop.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/daemon_lifecycle.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/daemon_report.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/rt_thread_main.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/receive_thread.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/publish_thread.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/status_thread.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/hold_thread.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/thermal_thread.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/alloc_probe.cpp)
 target_link_libraries(primap-rt-loop PRIVATE primap_rt_daemon primap_warnings)
 install(TARGETS primap-rt-loop)

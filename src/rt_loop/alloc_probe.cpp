@@ -15,8 +15,6 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "daemon_namespaces.hpp"
-
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define PRIMAP_ALLOC_PROBE_STUB 1
 #elif defined(__has_feature)
@@ -29,7 +27,17 @@
 #ifdef PRIMAP_ALLOC_PROBE_STUB
 
 namespace primap {
+// This file names the bus, message, support and lock-free buffer components unqualified
+// (headers qualify them).
+namespace bus {}
+namespace msg {}
+namespace support {}
+namespace rt {}
 namespace daemon {
+using namespace primap::bus;
+using namespace primap::msg;
+using namespace primap::support;
+using namespace primap::rt;
 namespace alloc_probe {
 
 void arm_this_thread() noexcept {}

@@ -18,8 +18,6 @@
 
 #include <cstdint>
 
-#include "daemon_namespaces.hpp"
-
 namespace primap {
 namespace daemon {
 namespace alloc_probe {

@@ -13,7 +13,17 @@
 #include "rt_policy.hpp"
 
 namespace primap {
+// This file names the bus, message, support and lock-free buffer components unqualified
+// (headers qualify them).
+namespace bus {}
+namespace msg {}
+namespace support {}
+namespace rt {}
 namespace daemon {
+using namespace primap::bus;
+using namespace primap::msg;
+using namespace primap::support;
+using namespace primap::rt;
 
 const char* to_string(CalibrationAbort a) noexcept {
   switch (a) {

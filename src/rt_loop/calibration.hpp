@@ -42,7 +42,6 @@
 #include <string>
 
 #include "config.hpp"
-#include "daemon_namespaces.hpp"
 #include "primap/model/jacobian_calibration.hpp"
 #include "primap/model/rig.hpp"
 #include "primap_bus/can_protocol.hpp"
@@ -72,7 +71,7 @@ struct CalibrationConfig {
   std::int64_t silence_grace_ns = 10000000;
   int status_polls = 1;  ///< 1..6 per cycle (0 refused: calibration needs liveness)
   int max_write_failures = 3;
-  MessageLimits limits{};
+  msg::MessageLimits limits{};
   ActuatorChain actuator{};
 };
 
@@ -95,9 +94,9 @@ const char* to_string(CalibrationPhase p) noexcept;
 /// One cycle's inputs (the real-time thread fills it like RtCycle's CycleInput).
 struct CalibrationInput {
   std::int64_t wake_ns = 0;            ///< CLOCK_MONOTONIC [ns]
-  PsdSample sample{};                  ///< newest from the mailbox (seq < 0: none yet)
+  msg::PsdSample sample{};             ///< newest from the mailbox (seq < 0: none yet)
   std::uint64_t amplifier_faults = 0;  ///< the packed word of rt_policy.hpp
-  std::array<std::int64_t, kAmplifierCount> status_rx_ns{};  ///< -1: never
+  std::array<std::int64_t, bus::kAmplifierCount> status_rx_ns{};  ///< -1: never
   bool stop_requested = false;
 };
 
@@ -109,11 +108,11 @@ class CalibrationSequencer {
   explicit CalibrationSequencer(const CalibrationConfig& c);
 
   /// One cycle (file comment). noexcept, allocation-free.
-  StrutCommand step(const CalibrationInput& in) noexcept;
+  bus::StrutCommand step(const CalibrationInput& in) noexcept;
   /// After the cycle's write: `failed` frame writes (0 = all reached the bus).
   void on_write_result(int failed) noexcept;
   /// The zero-current frame for shutdown (after done or aborted).
-  StrutCommand safe_frame() noexcept;
+  bus::StrutCommand safe_frame() noexcept;
 
   CalibrationPhase phase() const noexcept { return phase_; }
   bool finished() const noexcept {
@@ -137,7 +136,7 @@ class CalibrationSequencer {
 
  private:
   void abort(CalibrationAbort why) noexcept;
-  StrutCommand frame(bool enable, bool clear) noexcept;
+  bus::StrutCommand frame(bool enable, bool clear) noexcept;
 
   CalibrationConfig cfg_;
   double amplitude_m_ = 0;
@@ -188,7 +187,7 @@ Eigen::Matrix<double, 2, 6> load_jacobian_file(const std::string& path,
 /// The sequencer's configuration from the daemon's keys (--calibrate-*, --rate, --stale-after-us,
 /// --amplifier-silence-ms, --status-polls, --max-write-failures) and the rig model's actuator
 /// chain (model/rig.hpp, the one the controller converts with).
-CalibrationConfig calibration_config(const DaemonConfig& cfg, const MessageLimits& limits);
+CalibrationConfig calibration_config(const DaemonConfig& cfg, const msg::MessageLimits& limits);
 
 /// After the sequencer's thread has ended (main thread): the estimate, the JSON to `file`, one
 /// line to stderr and the summary to stdout. Returns the exit status: 0 usable, 3 refused or

@@ -16,13 +16,22 @@
 #include <system_error>
 #include <utility>
 
-#include "daemon_namespaces.hpp"
 #include "primap/control/experiment_weights.hpp"
 #include "primap_bus/transport.hpp"
 #include "primap_support/cli.hpp"
 
 namespace primap {
+// This file names the bus, message, support and lock-free buffer components unqualified
+// (headers qualify them).
+namespace bus {}
+namespace msg {}
+namespace support {}
+namespace rt {}
 namespace daemon {
+using namespace primap::bus;
+using namespace primap::msg;
+using namespace primap::support;
+using namespace primap::rt;
 
 namespace {
 

@@ -20,7 +20,6 @@
 #include <string>
 #include <vector>
 
-#include "daemon_namespaces.hpp"
 #include "primap/status.hpp"
 #include "primap_bus/can_protocol.hpp"
 
@@ -59,8 +58,9 @@ constexpr const char* to_string(StrutFailureAction a) noexcept {
 /// prints). Angles are given in [urad] on the command line and stored in [urad] here.
 struct DaemonConfig {
   // --- buses ---
-  std::string bus;                           ///< `--bus socketcan:IFACE|udp:PORT` (required)
-  FrameFormat bus_format = FrameFormat::fd;  ///< `--bus-format fd|classic` (protocol 4.1 / 4.2)
+  std::string bus;  ///< `--bus socketcan:IFACE|udp:PORT` (required)
+  bus::FrameFormat bus_format =
+      bus::FrameFormat::fd;  ///< `--bus-format fd|classic` (protocol 4.1 / 4.2)
   std::string lcm_url = "udpm://239.255.76.67:7667?ttl=0";  ///< `--lcm-url`
   std::string psd_channel = "PRIMAP_PSD";                   ///< `--psd-channel`
   std::string command_channel = "PRIMAP_COMMAND";           ///< `--command-channel`

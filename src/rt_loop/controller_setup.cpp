@@ -8,13 +8,22 @@
 #include <string>
 
 #include "calibration.hpp"
-#include "daemon_namespaces.hpp"
 #include "primap/control/design.hpp"
 #include "primap/model/linear_plant.hpp"
 #include "primap_support/format.hpp"
 
 namespace primap {
+// This file names the bus, message, support and lock-free buffer components unqualified
+// (headers qualify them).
+namespace bus {}
+namespace msg {}
+namespace support {}
+namespace rt {}
 namespace daemon {
+using namespace primap::bus;
+using namespace primap::msg;
+using namespace primap::support;
+using namespace primap::rt;
 namespace {
 
 PointingLoop design_for(const DaemonConfig& cfg, LinearPlantParameters& plant) {

@@ -20,7 +20,6 @@
 #include <memory>
 
 #include "config.hpp"
-#include "daemon_namespaces.hpp"
 #include "primap/control/controller.hpp"
 #include "primap/control/design.hpp"
 

@@ -5,7 +5,7 @@
 /// resuming, the controller, the limits, the telemetry record) in one `noexcept` step over plain
 /// inputs and outputs, so that it is unit-tested without threads, LCM or a bus
 /// (tests/test_rt_cycle.cpp). The thread body around it is: wake, read the mailboxes, step,
-/// write the frame, report the write's result, push the telemetry record (primap_rt_loop.cpp).
+/// write the frame, report the write's result, push the telemetry record (rt_thread_main.cpp).
 ///
 /// ## Modes (docs/rt-loop.md, "What the loop does each cycle")
 /// - `starting`: the loop has not closed yet. Safe frames (ENABLE clear, zero current, with

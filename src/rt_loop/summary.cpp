@@ -5,14 +5,30 @@
 
 #include <cstdio>
 
-#include "daemon_namespaces.hpp"
+#include "config.hpp"
 #include "primap_msg/messages.hpp"
 #include "thermal_supervisor.hpp"
 
 namespace primap {
+// This file names the bus, message, support and lock-free buffer components unqualified
+// (headers qualify them).
+namespace bus {}
+namespace msg {}
+namespace support {}
+namespace rt {}
 namespace daemon {
+using namespace primap::bus;
+using namespace primap::msg;
+using namespace primap::support;
+using namespace primap::rt;
 
 namespace {
+
+/// The configuration a summary echoes (RunSummary::config; DaemonConfig's defaults without one).
+const DaemonConfig& config_of(const RunSummary& s) {
+  static const DaemonConfig defaults{};
+  return s.config != nullptr ? *s.config : defaults;
+}
 
 double us(std::int64_t ns) {
   return static_cast<double>(ns) / 1000.0;
@@ -174,16 +190,18 @@ Json summary_json(const RunSummary& s) {
       limits.push_back(have ? Json(a.last_thermal[i].current_limit) : Json(nullptr));
       flags.push_back(a.thermal_flags_seen[i]);
     }
-    Json th = {{"enabled", s.thermal_reweighting},
-               {"rate_hz", s.thermal_rate_hz},
-               {"transition_cycles", s.thermal_transition_cycles},
+    const DaemonConfig& cfg = config_of(s);
+    const ThermalWeightLaw law{};  // min_change is the law's own; the others configured
+    Json th = {{"enabled", cfg.thermal_reweighting},
+               {"rate_hz", cfg.thermal_rate_hz},
+               {"transition_cycles", cfg.thermal_transition_cycles()},
                {"law",
-                {{"knee_c", s.thermal_law.knee_c},
-                 {"full_c", s.thermal_law.full_c},
-                 {"gain", s.thermal_law.gain},
-                 {"max_weight", s.thermal_law.max_weight},
-                 {"max_rate_per_s", s.thermal_law.max_rate_per_s},
-                 {"min_change", s.thermal_law.min_change}}},
+                {{"knee_c", cfg.thermal_knee_c},
+                 {"full_c", cfg.thermal_full_c},
+                 {"gain", cfg.thermal_gain},
+                 {"max_weight", cfg.thermal_max_weight},
+                 {"max_rate_per_s", cfg.thermal_max_rate_per_s},
+                 {"min_change", law.min_change}}},
                {"thermal_frames", a.thermal_frames},
                {"strut_temperature_c", temps},
                {"strut_temperature_peak_c", peaks},
@@ -249,33 +267,34 @@ Json summary_json(const RunSummary& s) {
                       {"degraded_reasons", s.degraded_reasons},
                       {"rt_tid", s.rt_tid},
                       {"run_time_s", s.run_time_s}};
-  j["config"] = {{"bus", s.bus},
-                 {"bus_format", s.bus_format},
-                 {"command", s.command},
-                 {"weights_name", s.weights_name},
-                 {"weights", s.weights},
-                 {"compensator", s.compensator},
-                 {"levels", s.levels},
+  const DaemonConfig& cfg = config_of(s);
+  j["config"] = {{"bus", cfg.bus},
+                 {"bus_format", cfg.bus_format == FrameFormat::fd ? "fd" : "classic"},
+                 {"command", to_string(cfg.command)},
+                 {"weights_name", cfg.weights_name},
+                 {"weights", cfg.weights},
+                 {"compensator", cfg.compensator},
+                 {"levels", cfg.levels},
                  {"timing_fallback", s.timing_fallback},
-                 {"rate_hz", s.rate_hz},
-                 {"priority", s.priority},
-                 {"rx_priority", s.rx_priority},
-                 {"cpu", s.cpu},
-                 {"stale_after_us", s.stale_after_us},
-                 {"keep_state_within_ms", s.keep_state_within_ms},
+                 {"rate_hz", cfg.rate_hz},
+                 {"priority", cfg.priority},
+                 {"rx_priority", cfg.rx_priority},
+                 {"cpu", cfg.cpu},
+                 {"stale_after_us", cfg.stale_after_us},
+                 {"keep_state_within_ms", cfg.keep_state_within_ms},
                  {"status_polls", s.status_polls},
                  {"amplifier_silence_ms", s.amplifier_silence_ms},
-                 {"max_write_failures", s.max_write_failures},
-                 {"loop_delay_samples", s.loop_delay_samples},
-                 {"min_phase_margin_deg", s.min_phase_margin_deg},
-                 {"min_gain_margin_db", s.min_gain_margin_db},
-                 {"max_slew_urad_per_s", s.max_slew_urad_per_s},
-                 {"on_strut_failure", s.on_strut_failure},
+                 {"max_write_failures", cfg.max_write_failures},
+                 {"loop_delay_samples", cfg.loop_delay_samples},
+                 {"min_phase_margin_deg", cfg.min_phase_margin_deg},
+                 {"min_gain_margin_db", cfg.min_gain_margin_db},
+                 {"max_slew_urad_per_s", cfg.max_slew_urad_per_s},
+                 {"on_strut_failure", to_string(cfg.on_strut_failure)},
                  {"silence_lock_ms", s.silence_lock_ms}};
   j["loop_check"] = {{"phase_margin_deg", s.phase_margin_deg},
                      {"gain_margin_db", s.gain_margin_db},
                      {"spectral_radius", s.spectral_radius},
-                     {"delay_samples", s.loop_delay_samples}};
+                     {"delay_samples", cfg.loop_delay_samples}};
   j["command_reach_urad"] = s.command_reach_urad;
   j["command_limit_urad"] = s.command_limit_urad;
   return j;
@@ -295,15 +314,17 @@ std::string format_summary_text(const RunSummary& s) {
     std::snprintf(buf, sizeof buf, f, v...);
     t += buf;
   };
-  line("primap-rt-loop summary (%s, %s, %.6g Hz, weights %s, command %s)\n", s.bus.c_str(),
-       s.bus_format.c_str(), s.rate_hz, s.weights_name.c_str(), s.command.c_str());
+  const DaemonConfig& cfg = config_of(s);
+  line("primap-rt-loop summary (%s, %s, %.6g Hz, weights %s, command %s)\n", cfg.bus.c_str(),
+       cfg.bus_format == FrameFormat::fd ? "fd" : "classic", cfg.rate_hz, cfg.weights_name.c_str(),
+       to_string(cfg.command));
   if (s.degraded_reasons.empty()) {
     line(
         "  real-time:        SCHED_FIFO %d (LCM receive thread %s), memory locked%s, rt thread tid "
         "%ld\n",
-        s.priority,
-        s.rx_sched_fifo ? ("SCHED_FIFO " + std::to_string(s.rx_priority)).c_str() : "normal",
-        s.cpu_pinned ? (", cpu " + std::to_string(s.cpu)).c_str() : "", s.rt_tid);
+        cfg.priority,
+        s.rx_sched_fifo ? ("SCHED_FIFO " + std::to_string(cfg.rx_priority)).c_str() : "normal",
+        s.cpu_pinned ? (", cpu " + std::to_string(cfg.cpu)).c_str() : "", s.rt_tid);
   } else {
     t += "  real-time:        DEGRADED:";
     for (const std::string& d : s.degraded_reasons) t += " [" + d + "]";
@@ -343,7 +364,7 @@ std::string format_summary_text(const RunSummary& s) {
     line(
         "  strut failures:   %lld reconfigurations (--on-strut-failure %s), locked struts [%s], "
         "lock_struts %.2f us (max), closed again %lld cycles after the lock (last), %lld refused\n",
-        static_cast<long long>(c.reconfigurations), s.on_strut_failure.c_str(), locked.c_str(),
+        static_cast<long long>(c.reconfigurations), to_string(cfg.on_strut_failure), locked.c_str(),
         c.reconfiguration_lock_ns_max >= 0 ? us(c.reconfiguration_lock_ns_max) : 0.0,
         static_cast<long long>(c.reconfiguration_cycles_last),
         static_cast<long long>(c.reconfiguration_refusals));
@@ -365,7 +386,7 @@ std::string format_summary_text(const RunSummary& s) {
     line(
         "  thermal:          re-weighting %s, %lld swaps (%lld refused), weights [%.3g %.3g %.3g "
         "%.3g %.3g %.3g]",
-        s.thermal_reweighting ? "on" : "off", static_cast<long long>(c.weight_swaps),
+        cfg.thermal_reweighting ? "on" : "off", static_cast<long long>(c.weight_swaps),
         static_cast<long long>(c.weight_refusals), c.weights[0], c.weights[1], c.weights[2],
         c.weights[3], c.weights[4], c.weights[5]);
     t += "; peak winding [C]";

@@ -12,7 +12,6 @@
 #include <string>
 #include <vector>
 
-#include "daemon_namespaces.hpp"
 #include "loop_stats.hpp"
 #include "primap/control/thermal_weights.hpp"
 #include "primap_bus/can_protocol.hpp"
@@ -43,48 +42,34 @@ struct AmplifierStats {
   std::int64_t emergency_frames = 0;
   std::int64_t rejected_frames = 0;  ///< protocol frames failing decode
   std::int64_t other_frames = 0;     ///< command frames of other controllers, unknown ids
-  std::array<std::int64_t, kAmplifierCount> status_per_amplifier{};
-  std::array<std::uint8_t, kAmplifierCount> faults_seen{};  ///< OR of fault bits ever reported
-  std::array<bool, kAmplifierCount> have_status{};
-  std::array<AmplifierStatus, kAmplifierCount> last{};  ///< last status of each amplifier
+  std::array<std::int64_t, bus::kAmplifierCount> status_per_amplifier{};
+  std::array<std::uint8_t, bus::kAmplifierCount> faults_seen{};  ///< OR of fault bits ever reported
+  std::array<bool, bus::kAmplifierCount> have_status{};
+  std::array<bus::AmplifierStatus, bus::kAmplifierCount> last{};  ///< last status of each amplifier
   // Thermal status frames (protocol 4.6).
   std::int64_t thermal_frames = 0;
-  std::array<bool, kAmplifierCount> have_thermal{};
-  std::array<ThermalStatus, kAmplifierCount>
+  std::array<bool, bus::kAmplifierCount> have_thermal{};
+  std::array<bus::ThermalStatus, bus::kAmplifierCount>
       last_thermal{};  ///< last thermal status of each amplifier
-  std::array<double, kAmplifierCount>
+  std::array<double, bus::kAmplifierCount>
       winding_peak_c{};  ///< [C] highest winding temperature reported
-  std::array<std::uint8_t, kAmplifierCount>
+  std::array<std::uint8_t, bus::kAmplifierCount>
       thermal_flags_seen{};  ///< OR of kThermal* flags ever reported
 };
 
 struct ThermalSupervisorStats;  // thermal_supervisor.hpp
+struct DaemonConfig;            // config.hpp
 
 /// Everything the exit summary prints.
 struct RunSummary {
-  // configuration echo
-  std::string bus;
-  std::string bus_format;
-  std::string command;
-  std::string weights_name;
-  std::array<double, 6> weights{};
-  std::string compensator;
-  int levels = 2;                ///< `--levels`
-  bool timing_fallback = false;  ///< the timing fallback was configured (rt_cycle.hpp)
-  double rate_hz = 0.0;
-  int priority = 0;
-  int rx_priority = 0;
-  int cpu = -1;
-  std::int64_t stale_after_us = 0;
-  double keep_state_within_ms = 0.0;
-  int status_polls = 0;
+  /// The run's configuration (config.hpp), echoed as the summary's "config" object (nullptr:
+  /// DaemonConfig's defaults). The four values below are derived from it as the cycle applies
+  /// them (daemon_lifecycle.cpp cycle_config).
+  const DaemonConfig* config = nullptr;
+  bool timing_fallback = false;       ///< the timing fallback was configured (rt_cycle.hpp)
+  int status_polls = 0;               ///< per cycle, in force (classic frames: at most 1)
   double amplifier_silence_ms = 0.0;  ///< the limit in force (derived when not configured)
-  int max_write_failures = 0;
-  int loop_delay_samples = 0;
-  double min_phase_margin_deg = 0, min_gain_margin_db = 0;
-  double max_slew_urad_per_s = 0;
-  std::string on_strut_failure = "reconfigure";  ///< --on-strut-failure
-  double silence_lock_ms = 0.0;                  ///< --silence-lock-ms
+  double silence_lock_ms = 0.0;       ///< --silence-lock-ms, in force
   // the start-up loop check (controller_setup.hpp)
   double phase_margin_deg = 0, gain_margin_db = 0, spectral_radius = 0;
   double command_reach_urad = 0, command_limit_urad = 0;
@@ -103,10 +88,6 @@ struct RunSummary {
   const AmplifierStats* amplifiers = nullptr;
   const CycleCounters* cycle = nullptr;
   // Thermal re-weighting (docs/rt-loop.md, "Thermal re-weighting").
-  bool thermal_reweighting = false;
-  double thermal_rate_hz = 0.0;
-  int thermal_transition_cycles = 0;
-  ThermalWeightLaw thermal_law{};
   const ThermalSupervisorStats* thermal = nullptr;  ///< nullptr: re-weighting off
   std::int64_t thermal_taken = 0;                   ///< publications the real-time thread took
   std::int64_t injected_write_failures = 0;         ///< frames refused by --inject-write-errors
@@ -144,7 +125,7 @@ std::string format_summary_text(const RunSummary& s);
 /// (command minus measured PSD), strut_input_rms_pct [6]; plus cycle_time_us (wake-up to bus
 /// write done), the histogram, the other counters, the environment and the configuration.
 /// Precondition as format_summary_text.
-Json summary_json(const RunSummary& s);
+support::Json summary_json(const RunSummary& s);
 
 /// summary_json(s) as text: one JSON document, indented, ending with a newline.
 std::string format_summary_json(const RunSummary& s);

@@ -1,8 +1,8 @@
 // The real-time cycle's translation units compile no JSON (issue 17; src/rt_loop/loop_stats.hpp):
 // every header rt_cycle.cpp includes, included here, must leave nlohmann/json's include guard
-// undefined; nor do they pull in daemon_namespaces.hpp's using-directives. The detector's own check
-// is in test_rt_cycle_includes_json.cpp, where the JSON header is included and the guard must be
-// defined.
+// undefined. (No daemon header carries using-directives since daemon_namespaces.hpp went; issue
+// 17.) The detector's own check is in test_rt_cycle_includes_json.cpp, where the JSON header is
+// included and the guard must be defined.
 
 #include <gtest/gtest.h>
 
@@ -23,9 +23,6 @@ namespace {
 TEST(RtCycleIncludes, NoJsonAndNoUsingDirectivesInTheRealTimeCycleHeaders) {
 #if defined(INCLUDE_NLOHMANN_JSON_HPP_) || defined(NLOHMANN_JSON_VERSION_MAJOR)
   ADD_FAILURE() << "rt_cycle's headers include nlohmann/json (keep LoopStats in loop_stats.hpp)";
-#endif
-#ifdef PRIMAP_DAEMON_NAMESPACES_INCLUDED
-  ADD_FAILURE() << "rt_cycle's headers include daemon_namespaces.hpp (using-directives)";
 #endif
   // The detector works: in a TU that includes the JSON header, the macros are defined.
   EXPECT_TRUE(json_header_seen_by_json_tu());
