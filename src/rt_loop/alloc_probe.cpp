@@ -27,17 +27,7 @@
 #ifdef PRIMAP_ALLOC_PROBE_STUB
 
 namespace primap {
-// This file names the bus, message, support and lock-free buffer components unqualified
-// (headers qualify them).
-namespace bus {}
-namespace msg {}
-namespace support {}
-namespace rt {}
 namespace daemon {
-using namespace primap::bus;
-using namespace primap::msg;
-using namespace primap::support;
-using namespace primap::rt;
 namespace alloc_probe {
 
 void arm_this_thread() noexcept {}
