@@ -55,6 +55,9 @@ using primap::bus::AmplifierBank;
 using primap::bus::AmplifierStatus;
 using primap::bus::CanFrame;
 using primap::bus::EmergencyStop;
+using primap::msg::MessageCheck;
+using primap::msg::PsdSample;
+using primap::msg::PsdSampleValidator;
 
 constexpr std::int64_t kT = 500000;    // [ns] 2 kHz, daemon and simulator
 constexpr std::int64_t kDt = 10000;    // [ns] time resolution of the model
