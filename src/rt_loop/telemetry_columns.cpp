@@ -22,7 +22,7 @@ using F = ColumnFormat;
     NAME, FORMAT, nullptr, [](const RtTelemetry& t) noexcept -> double { return EXPR; } \
   }
 
-const std::array<TelemetryColumn, kTelemetryColumnCount> kColumns{{
+constexpr std::array<TelemetryColumn, kTelemetryColumnCount> kColumns{{
     PRIMAP_INT_COLUMN("utime_us", t.utime_us),
     PRIMAP_INT_COLUMN("cycle", t.cycle),
     PRIMAP_INT_COLUMN("flags", t.flags),
@@ -61,6 +61,9 @@ const std::array<TelemetryColumn, kTelemetryColumnCount> kColumns{{
     PRIMAP_REAL_COLUMN("temp5_c", F::temperature, t.strut_temperature_c[4]),
     PRIMAP_REAL_COLUMN("temp6_c", F::temperature, t.strut_temperature_c[5]),
 }};
+
+// kTelemetryColumnCount above the table's lines leaves null columns at its end.
+static_assert(kColumns.back().name != nullptr, "kTelemetryColumnCount exceeds the table");
 
 #undef PRIMAP_INT_COLUMN
 #undef PRIMAP_REAL_COLUMN

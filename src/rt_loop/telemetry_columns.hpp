@@ -32,6 +32,7 @@ struct TelemetryColumn {
   double (*as_real)(const msg::RtTelemetry&) noexcept;
 };
 
+/// The table's length (a longer table does not compile, a shorter one fails a static_assert).
 inline constexpr std::size_t kTelemetryColumnCount = 37;
 
 /// The table, in column order.
