@@ -15,8 +15,6 @@
 #include <cstdint>
 #include <cstdlib>
 
-#include "daemon_namespaces.hpp"
-
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define PRIMAP_ALLOC_PROBE_STUB 1
 #elif defined(__has_feature)

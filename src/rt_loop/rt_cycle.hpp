@@ -6,7 +6,7 @@
 /// inputs and outputs, so that it is unit-tested without threads, LCM or a bus
 /// (tests/unit/rt_loop/test_rt_cycle.cpp). The thread body around it is: wake, read the mailboxes,
 /// step, write the frame, report the write's result, push the telemetry record
-/// (primap_rt_loop.cpp).
+/// (rt_thread_main.cpp).
 ///
 /// ## Modes (docs/rt-loop.md, "What the loop does each cycle")
 /// - `starting`: the loop has not closed yet. Safe frames (ENABLE clear, zero current, with
