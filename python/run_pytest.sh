@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The Python package's test (ctest `python_package`, label python; docs/python.md, "Tests"):
 # creates a venv (Debian's /usr/bin/python3 with its numpy, pytest and matplotlib:
-# --system-site-packages), runs `pip install .` at the repository root, then pytest on
+# --system-site-packages), runs `pip install .[test]` at the repository root (the `test` extra
+# adds daqp from the registry, the second reference of test_task_stack_daqp.py), then pytest on
 # python/tests. The build requirements of pyproject.toml (scikit-build-core, nanobind) are
 # installed into the venv from the package registry once, and `pip install .` runs with
 # --no-build-isolation on them: the same build as the README's plain `pip install .` (which puts
@@ -41,7 +42,7 @@ PY
 "${pip[@]}" install --quiet $requires
 optimize=${PRIMAP_PYTHON_TEST_OPTIMIZE--O1}
 "${pip[@]}" install --quiet --no-build-isolation --config-settings=build-dir="$work/build" \
-  --config-settings=cmake.define.PRIMAP_PYTHON_OPTIMIZE="$optimize" "$root"
+  --config-settings=cmake.define.PRIMAP_PYTHON_OPTIMIZE="$optimize" "$root[test]"
 echo "run_pytest: pip install . took $((SECONDS - t0)) s"
 cd "$root/python/tests"
 set +e
