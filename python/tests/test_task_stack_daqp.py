@@ -33,7 +33,8 @@ beyond TOL is an error (test_detects_a_wrong_answer).
 
 DAQP's hierarchical solve. test_matches_daqp_hierarchical also solves the whole stack in one
 DAQP call (daqp_hierarchical: all levels' s = 0 as DAQP's priority levels, break_points). It
-agrees with primap within TOL on 154 of the 160 cases above, all the independent-level ones
+agrees with primap within TOL on 154 of 160 cases (the generator above, seeds 0 .. 79,
+unbounded and boxed), all the independent-level ones
 ("random", "conflict", "panda" shapes), which the test runs. It disagrees on 6 unbounded cases,
 each with a level 2 dependent on level 1's rows that cannot be met (residual > 0) and a level 3
 below it: DAQP stops with exitflag 2 (soft optimal) but leaves level 3 unmet (residual 7.35
