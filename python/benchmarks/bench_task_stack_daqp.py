@@ -22,14 +22,12 @@ min and max of the repeats. The two answers are compared once per cycle (max |q 
 """
 
 import argparse
-import statistics
-import time
-import timeit
 
 import numpy as np
 
 import daqp
 import primap
+from bench_task_stack import per_call_us  # the same timer as the package's benchmark
 
 KA = (0, 0, 0, 0.0825, -0.0825, 0, 0.088)
 KD = (0.333, 0, 0.316, 0, 0.384, 0, 0)
@@ -84,12 +82,6 @@ def daqp_problem(J, W, v, qd, lo=None, hi=None, rows=(3, 3)):
     bp = np.cumsum((hard,) + tuple(rows)).astype(np.intc)
     return (np.eye(n + m), np.zeros(n + m), np.ascontiguousarray(np.vstack(A)),
             np.concatenate(bu), np.concatenate(bl), sense, bp, Wi)
-
-
-def per_call_us(fn, number, repeat):
-    t = timeit.Timer(fn, timer=time.process_time).repeat(number=number, repeat=repeat)
-    us = [1e6 * x / number for x in t]
-    return statistics.median(us), min(us), max(us)
 
 
 def main():

@@ -88,3 +88,12 @@ def bounded_brute_force(J, W1, W2, m1, vmd, vsd, qd, lo, hi):
             if f < best_f:
                 best, best_f = q, f
     return best
+
+
+def split(J, v, rows):
+    """The stacked rows of J and v cut into the levels' (J_k, v_k), `rows` their row counts."""
+    out, o = [], 0
+    for r in rows:
+        out.append((J[o:o + r], v[o:o + r]))
+        o += r
+    return out

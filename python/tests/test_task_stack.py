@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import primap
+from reference import split
 
 TOL = 1e-7
 
@@ -47,14 +48,6 @@ def lex_solve(levels):
         x = x + N @ y
         N = N @ vt[r:].T
     return x, ranks
-
-
-def split(J, v, rows):
-    out, o = [], 0
-    for r in rows:
-        out.append((J[o:o + r], v[o:o + r]))
-        o += r
-    return out
 
 
 def reference_unbounded(J, W, rows, v, qd):

@@ -49,19 +49,12 @@ import numpy as np
 import pytest
 
 import primap
+from reference import split
 
 daqp = pytest.importorskip(
     "daqp", reason="the registry package daqp (pyproject's `test` extra) is not installed")
 
 TOL = 1e-5
-
-
-def split(J, v, rows):
-    out, o = [], 0
-    for r in rows:
-        out.append((J[o:o + r], v[o:o + r]))
-        o += r
-    return out
 
 
 def daqp_hierarchical(J, W, rows, v, qd, lo=None, hi=None):
